@@ -41,20 +41,23 @@ def solve_condensed(delta_free, compliance, G, t_guess):
     Within a step both subsystems are linear, so the indentation is ``delta = delta_free - f P``
     with ``f > 0`` the combined compliance of wheel and rail. With ``t = sqrt(delta / G)`` the
     Hertz law is ``P = t^3`` and the step's equation ``phi(t) = G t^2 + f t^3 - delta_free = 0``
-    is a cubic, increasing and convex for ``t > 0``: Newton from a point right of the root
-    converges monotonically, and from the previous step's ``t`` in two or three iterations,
-    without any fractional power. Returns ``(P, t)``; ``P = 0`` when ``delta_free <= 0`` (the
+    is a cubic, increasing and convex for ``t > 0``, so Newton converges from any ``t > 0``: from
+    the left its first step lands right of the root, and from the right it converges
+    monotonically, without any fractional power. Started from a prediction of ``t`` (the kernel
+    extrapolates the previous two steps) it takes two iterations. Its error after a step ``s`` is
+    at most ``(phi'' / 2 phi') s^2 <= s^2 / t``, so stopping at ``|s| <= 1e-7 t`` leaves a
+    relative error below 1e-14. Returns ``(P, t)``; ``P = 0`` when ``delta_free <= 0`` (the
     wheel is off the rail even unloaded).
     """
     if delta_free <= 0.0:
         return 0.0, 0.0
     t = t_guess
-    if t <= 0.0 or G * t * t + compliance * t * t * t < delta_free:
-        t = np.sqrt(delta_free / G)  # phi(t) > 0 here: right of the root
+    if t <= 0.0:
+        t = np.sqrt(delta_free / G)
     for _ in range(100):
-        phi = G * t * t + compliance * t * t * t - delta_free
-        step = phi / (2.0 * G * t + 3.0 * compliance * t * t)
+        phi = (G + compliance * t) * t * t - delta_free
+        step = phi / ((2.0 * G + 3.0 * compliance * t) * t)
         t -= step
-        if step <= 1e-14 * t:
+        if abs(step) <= 1e-7 * t:
             break
     return t * t * t, t

@@ -121,12 +121,26 @@ def _window_matrices(n_nodes, rail, spacing):
 
 
 def _node_blocks(rail, spacing, a0c, a1c):
-    """2x2 blocks of the effective rail matrix ``K + a0 M + a1 (p M + q K)`` for a uniform rail:
-    the coupling of a node to the next one and the rail part of a node's own diagonal block."""
+    """Node blocks of the rail matrices, the same at every node of the (padded, uniform) rail.
+
+    Returns ``(Mg, Mc, Kg, Kc, a_rail, B, p, q)``: the mass and rail-stiffness diagonal blocks as
+    ``(00, 01, 11)`` and their couplings from a node to the next (row-major 2x2); the rail part of
+    the effective matrix ``K + a0 M + a1 (p M + q K)``, diagonal block and coupling ``B``; and the
+    Rayleigh factors ``p, q``. The supports ``k_i + a1 c_i`` are added per node in the kernel.
+    """
     Ke = element_stiffness(rail.EI, spacing)
     Me = element_mass(rail.mass_per_length, spacing)
     Ee = Ke + a0c * Me + a1c * (rail.p * Me + rail.q * Ke)
-    return Ee[0:2, 2:4].copy(), Ee[0:2, 0:2] + Ee[2:4, 2:4]
+
+    def diag(A):
+        D = A[0:2, 0:2] + A[2:4, 2:4]
+        return np.array([D[0, 0], D[0, 1], D[1, 1]])
+
+    def coupling(A):
+        return A[0:2, 2:4].ravel().copy()
+
+    return (diag(Me), coupling(Me), diag(Ke), coupling(Ke), diag(Ee), coupling(Ee),
+            float(rail.p), float(rail.q))
 
 
 def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4,
@@ -208,11 +222,18 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
     else:
         rough = _evaluate_roughness(roughness, position)
 
-    # vehicle Newmark matrices
+    # vehicle Newmark step as z_free = zc + Az z + Av z' + Aa z'' (free of the contact force),
+    # plus P zu for the contact force P (it acts upward on the wheel)
     mv, cv, kv = vehicle.matrices()
     b, gm = NEWMARK_BETA, NEWMARK_GAMMA
-    a0c, a1c = 1.0 / (b * dt * dt), gm / (b * dt)
+    a0c, a1c, a2c = 1.0 / (b * dt * dt), gm / (b * dt), 1.0 / (b * dt)
+    a3c, a4c, a5c = 1.0 / (2.0 * b) - 1.0, gm / b - 1.0, dt / 2.0 * (gm / b - 2.0)
     kv_eff_inv = np.linalg.inv(kv + a0c * mv + a1c * cv)
+    zc = kv_eff_inv @ vehicle.gravity_load()
+    Az = kv_eff_inv @ (a0c * mv + a1c * cv)
+    Av = kv_eff_inv @ (a2c * mv + a4c * cv)
+    Aa = kv_eff_inv @ (a3c * mv + a5c * cv)
+    zu = -kv_eff_inv[:, 2].copy()
     Gc = hertz_coefficient(vehicle.wheel_radius)
     P0 = vehicle.static_wheel_load
 
@@ -223,7 +244,7 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
         start0, nw = 0, n_nodes
     else:
         start0, nw = e0 - window, 2 * window + 2
-    Kr_w, M_w = _window_matrices(nw, rail, l)
+    Kr_w, _ = _window_matrices(nw, rail, l)
 
     # initial static equilibrium with the wheel at x_start (window clamped outside)
     xi0 = (x_start - x_nodes0) / l - e0
@@ -245,12 +266,10 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
                              f"{idx.min()}..{idx.max()}")
         hist_nodes = idx + n_before
 
-    coup, diag_rail = _node_blocks(rail, l, a0c, a1c)
     out = _pass_kernel(
-        k, c, static_force, a0, Kr_w, M_w, coup, diag_rail, rail.p, rail.q, l, x_nodes0, dt, speed, x_start,
-        n_steps, rough, window is not None, start0, u0,
-        mv, cv, kv_eff_inv, vehicle.gravity_load(), z0, Gc, P0,
-        coupling == "cross", tol, hist_nodes)
+        k, c, static_force, a0, _node_blocks(rail, l, a0c, a1c), l, x_nodes0, dt, speed, x_start,
+        n_steps, rough, window is not None, start0, nw, u0[0::2].copy(), u0[1::2].copy(),
+        z0, zc, Az, Av, Aa, zu, Gc, P0, coupling == "cross", tol, hist_nodes)
     P, zw, peak, hist, iters = out
     sec = slice(n_before, n_before + track.n_sleepers)
     return PassResult(
@@ -279,176 +298,206 @@ def _evaluate_roughness(roughness, position):
 
 
 # ----------------------------------------------------------------------------- kernel
-# The window's vectors and band diagonals carry OFF = 3 zero entries on either side, so that the
-# band loops below need no boundary branches (they dominate the cost of a pass).
-OFF = BANDWIDTH
+# The window's state is stored node-wise (displacement and rotation in separate arrays) with one
+# always-zero node on either side, so the three-node stencils of the predictor need no boundary
+# branches and the loops over nodes vectorise.
 
 
 @nb.njit(cache=True, nogil=True)
-def _diagonals(ab):
-    """Lower band form (4, n) -> padded diagonals (4, n + 2 OFF), ``d[k, OFF + j] = A[j + k, j]``."""
-    n = ab.shape[1]
-    out = np.zeros((4, n + 2 * OFF))
-    for k in range(4):
-        for j in range(n - k):
-            out[k, OFF + j] = ab[k, j]
-    return out
+def _twisted_factor(a00, a01, a11, B, sinv, qr):
+    """Twisted (two-sided) block LDL^T factorisation of a symmetric block-tridiagonal matrix.
 
+    The matrix has 2x2 diagonal blocks ``[[a00[j], a01], [a01, a11]]`` and the same coupling
+    block ``B`` from every node to the next (``A[j, j+1] = B``, ``A[j+1, j] = B^T``). Nodes
+    ``0 .. m-1`` are eliminated from the top, ``n-1 .. m+1`` from the bottom, and the two meet
+    at ``m = n // 2``. The point is speed: a tridiagonal substitution is a chain of dependent
+    operations, and running two chains of half the length side by side halves the time of the
+    solve (:func:`_twisted_solve`), which is the critical path of a time step.
 
-@nb.njit(cache=True, nogil=True)
-def _window_inverse(Kr_w, M_w, C_w_base, k, c, start, a0c, a1c):
-    """Dense inverse of the window's ``K + a0 M + a1 C`` (from the banded LDL^T's selected inverse).
-
-    The window is small (tens of DOFs), so a dense inverse pays off: every step then costs one
-    vectorised matrix-vector product instead of a sequential banded substitution. When the
-    window moves on by one node the inverse is updated in O(n^2) (:func:`_shift_inverse`);
-    this full computation only starts a pass and refreshes the update now and then.
+    Fills ``sinv[j]`` with the inverse Schur block ``(s00, s01, s11)`` of node ``j`` (the middle
+    node's is the inverse of the whole reduced block) and ``qr[j]`` with ``S_j^{-1} B`` (top) or
+    ``T_j^{-1} B^T`` (bottom), row-major.
     """
-    n = Kr_w.shape[1]
-    Keff = Kr_w + a0c * M_w + a1c * C_w_base
-    for j in range(n // 2):
-        g = start + j
-        Keff[0, 2 * j] += k[g] + a1c * c[g]
-    L, D = banded.ldl_factor(Keff)
-    Z = banded.selected_inverse(L, D, n - 1)
-    Kinv = np.empty((n, n))
-    for d in range(n):
-        for j in range(n - d):
-            Kinv[j + d, j] = Z[d, j]
-            Kinv[j, j + d] = Z[d, j]
-    return Kinv
+    n = a00.shape[0]
+    m = n // 2
+    b00, b01, b10, b11 = B[0, 0], B[0, 1], B[1, 0], B[1, 1]
+    # top: S_j = A_j - B^T S_{j-1}^{-1} B = A_j - B^T Q_{j-1}
+    r00, r01, r11 = 0.0, 0.0, 0.0  # B^T Q_{j-1} (symmetric)
+    for j in range(m):
+        s00 = a00[j] - r00
+        s01 = a01 - r01
+        s11 = a11 - r11
+        det = s00 * s11 - s01 * s01
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        sinv[j, 0], sinv[j, 1], sinv[j, 2] = i00, i01, i11
+        q00 = i00 * b00 + i01 * b10
+        q01 = i00 * b01 + i01 * b11
+        q10 = i01 * b00 + i11 * b10
+        q11 = i01 * b01 + i11 * b11
+        qr[j, 0], qr[j, 1], qr[j, 2], qr[j, 3] = q00, q01, q10, q11
+        r00 = b00 * q00 + b10 * q10
+        r01 = b00 * q01 + b10 * q11
+        r11 = b01 * q01 + b11 * q11
+    t00, t01, t11 = 0.0, 0.0, 0.0  # B R_{j+1} (symmetric)
+    for j in range(n - 1, m, -1):
+        s00 = a00[j] - t00
+        s01 = a01 - t01
+        s11 = a11 - t11
+        det = s00 * s11 - s01 * s01
+        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
+        sinv[j, 0], sinv[j, 1], sinv[j, 2] = i00, i01, i11
+        # R_j = T_j^{-1} B^T
+        q00 = i00 * b00 + i01 * b01
+        q01 = i00 * b10 + i01 * b11
+        q10 = i01 * b00 + i11 * b01
+        q11 = i01 * b10 + i11 * b11
+        qr[j, 0], qr[j, 1], qr[j, 2], qr[j, 3] = q00, q01, q10, q11
+        t00 = b00 * q00 + b01 * q10
+        t01 = b00 * q01 + b01 * q11
+        t11 = b10 * q01 + b11 * q11
+    s00 = a00[m] - r00 - t00
+    s01 = a01 - r01 - t01
+    s11 = a11 - r11 - t11
+    det = s00 * s11 - s01 * s01
+    sinv[m, 0], sinv[m, 1], sinv[m, 2] = s11 / det, -s01 / det, s00 / det
 
 
 @nb.njit(cache=True, nogil=True)
-def _inv2(a, b, c, d):
-    det = a * d - b * c
-    return d / det, -b / det, -c / det, a / det
+def _twisted_solve(sinv, qr, rd, rr, xd, xr):
+    """Solve with the factors of :func:`_twisted_factor`: ``rd, rr`` -> ``xd, xr`` (node-wise
+    displacement and rotation parts; ``xd, xr`` hold the intermediate vectors too)."""
+    n = sinv.shape[0]
+    m = n // 2
+    nb_ = n - 1 - m  # nodes eliminated from the bottom
+    # forward, from both ends at once: y_j = r_j - Q_{j-1}^T y_{j-1}, z_j = r_j - R_{j+1}^T z_{j+1}
+    yd, yr = rd[0], rr[0]
+    xd[0], xr[0] = yd, yr
+    zd, zr = rd[n - 1], rr[n - 1]
+    if nb_ > 0:
+        xd[n - 1], xr[n - 1] = zd, zr
+    for i in range(1, max(m, nb_)):
+        if i < m:
+            j = i
+            yd, yr = (rd[j] - qr[j - 1, 0] * yd - qr[j - 1, 2] * yr,
+                      rr[j] - qr[j - 1, 1] * yd - qr[j - 1, 3] * yr)
+            xd[j], xr[j] = yd, yr
+        if i < nb_:
+            j = n - 1 - i
+            zd, zr = (rd[j] - qr[j + 1, 0] * zd - qr[j + 1, 2] * zr,
+                      rr[j] - qr[j + 1, 1] * zd - qr[j + 1, 3] * zr)
+            xd[j], xr[j] = zd, zr
+    # the middle node
+    cd, cr = rd[m], rr[m]
+    if m > 0:
+        cd -= qr[m - 1, 0] * yd + qr[m - 1, 2] * yr
+        cr -= qr[m - 1, 1] * yd + qr[m - 1, 3] * yr
+    if nb_ > 0:
+        cd -= qr[m + 1, 0] * zd + qr[m + 1, 2] * zr
+        cr -= qr[m + 1, 1] * zd + qr[m + 1, 3] * zr
+    ud = sinv[m, 0] * cd + sinv[m, 1] * cr
+    ur = sinv[m, 1] * cd + sinv[m, 2] * cr
+    xd[m], xr[m] = ud, ur
+    # backward, towards both ends: x_j = S_j^-1 y_j - Q_j x_{j+1}, x_j = T_j^-1 z_j - R_j x_{j-1}
+    wd, wr = ud, ur
+    for i in range(1, max(m, nb_) + 1):
+        if i <= m:
+            j = m - i
+            yd, yr = xd[j], xr[j]
+            ud, ur = (sinv[j, 0] * yd + sinv[j, 1] * yr - qr[j, 0] * ud - qr[j, 1] * ur,
+                      sinv[j, 1] * yd + sinv[j, 2] * yr - qr[j, 2] * ud - qr[j, 3] * ur)
+            xd[j], xr[j] = ud, ur
+        if i <= nb_:
+            j = m + i
+            zd, zr = xd[j], xr[j]
+            wd, wr = (sinv[j, 0] * zd + sinv[j, 1] * zr - qr[j, 0] * wd - qr[j, 1] * wr,
+                      sinv[j, 1] * zd + sinv[j, 2] * zr - qr[j, 2] * wd - qr[j, 3] * wr)
+            xd[j], xr[j] = wd, wr
 
 
 @nb.njit(cache=True, nogil=True)
-def _shift_inverse(Z, Znew, coup, F00, F01, F11):
-    """Inverse of the window moved on by one node, from the old inverse ``Z`` in O(n^2).
-
-    Dropping the first node: the inverse of a trailing principal block is
-    ``Z_rr - Z_ra Z_aa^{-1} Z_ar``. Appending a node coupled to the last one by ``E`` with its
-    own block ``F``: with ``Y = Z' E`` and ``S = F - E^T Y``, the bordered inverse is
-    ``[[Z' + Y S^{-1} Y^T, -Y S^{-1}], [-S^{-1} Y^T, S^{-1}]]``.
-    """
-    n = Z.shape[0]
-    m = n - 2
-    i00, i01, i10, i11 = _inv2(Z[0, 0], Z[0, 1], Z[1, 0], Z[1, 1])
-    # W = Z_ra Z_aa^{-1}  (m x 2)
-    for i in range(m):
-        za0 = Z[i + 2, 0]
-        za1 = Z[i + 2, 1]
-        w0 = za0 * i00 + za1 * i10
-        w1 = za0 * i01 + za1 * i11
-        for j in range(m):
-            Znew[i, j] = Z[i + 2, j + 2] - w0 * Z[0, j + 2] - w1 * Z[1, j + 2]
-    # Y = Z' E, E nonzero only in the last two rows (the last node's coupling to the new node)
-    Y0 = np.empty(m)
-    Y1 = np.empty(m)
-    for i in range(m):
-        Y0[i] = Znew[i, m - 2] * coup[0, 0] + Znew[i, m - 1] * coup[1, 0]
-        Y1[i] = Znew[i, m - 2] * coup[0, 1] + Znew[i, m - 1] * coup[1, 1]
-    s00 = F00 - (coup[0, 0] * Y0[m - 2] + coup[1, 0] * Y0[m - 1])
-    s01 = F01 - (coup[0, 0] * Y1[m - 2] + coup[1, 0] * Y1[m - 1])
-    s11 = F11 - (coup[0, 1] * Y1[m - 2] + coup[1, 1] * Y1[m - 1])
-    j00, j01, j10, j11 = _inv2(s00, s01, s01, s11)
-    for i in range(m):
-        a0_ = Y0[i] * j00 + Y1[i] * j10  # (Y S^-1)[i, 0]
-        a1_ = Y0[i] * j01 + Y1[i] * j11
-        for j in range(m):
-            Znew[i, j] += a0_ * Y0[j] + a1_ * Y1[j]
-        Znew[i, m] = -a0_
-        Znew[i, m + 1] = -a1_
-        Znew[m, i] = -a0_
-        Znew[m + 1, i] = -a1_
-    Znew[m, m] = j00
-    Znew[m, m + 1] = j01
-    Znew[m + 1, m] = j10
-    Znew[m + 1, m + 1] = j11
+def _factor_window(a_rail, B, k, c, a1c, start, a00, sinv, qr):
+    """Factorise the window's effective matrix ``K + a0 M + a1 C`` with its first node at ``start``."""
+    for j in range(a00.shape[0]):
+        a00[j] = a_rail[0] + k[start + j] + a1c * c[start + j]
+    _twisted_factor(a00, a_rail[1], a_rail[2], B, sinv, qr)
 
 
 @nb.njit(cache=True, nogil=True)
-def _damping_diagonals(Cd, Cbase_d, c, start, nw):
-    """Padded damping diagonals of the window at ``start`` (rail part plus the nodes' dampers)."""
-    for k_ in range(Cd.shape[0]):
-        for i in range(Cd.shape[1]):
-            Cd[k_, i] = Cbase_d[k_, i]
-    for j in range(nw):
-        Cd[0, OFF + 2 * j] += c[start + j]
-
-
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _predictor(Md, Cd, y1, y2, out, n):
-    """``out = M y1 + C y2`` for padded symmetric band diagonals (rows OFF .. OFF + n)."""
-    # loops run over range(n) with the offset inside the index: LLVM vectorises these,
-    # not loops over range(OFF, OFF + n)
-    for i in range(n):
-        ii = i + OFF
-        out[ii] = Md[0, ii] * y1[ii] + Cd[0, ii] * y2[ii]
-    for d in range(1, OFF + 1):
-        for i in range(n):
-            ii = i + OFF
-            out[ii] += (Md[d, ii - d] * y1[ii - d] + Cd[d, ii - d] * y2[ii - d]
-                        + Md[d, ii] * y1[ii + d] + Cd[d, ii] * y2[ii + d])
-
-
-@nb.njit(cache=True, nogil=True, fastmath=True)
-def _matvec(A, x, out, n):
-    """``out = A x`` for a dense (n, n) window matrix and padded vectors."""
-    for i in range(n):
-        s = 0.0
+def _unit_responses(sinv, qr, jb, gd, gr, rd, rr, gb):
+    """Window response to unit loads on the four DOFs of the wheel's bay (nodes ``jb``, ``jb+1``):
+    ``gd[m], gr[m]`` node-wise, and ``gb[m, m']`` its value at the bay's DOF ``m'``."""
+    n = sinv.shape[0]
+    for m in range(4):
         for j in range(n):
-            s += A[i, j] * x[j + OFF]
-        out[i + OFF] = s
+            rd[j] = 0.0
+            rr[j] = 0.0
+        node = jb + m // 2
+        if m % 2 == 0:
+            rd[node] = 1.0
+        else:
+            rr[node] = 1.0
+        _twisted_solve(sinv, qr, rd, rr, gd[m], gr[m])
+    for m in range(4):
+        gb[m, 0] = gd[m, jb]
+        gb[m, 1] = gr[m, jb]
+        gb[m, 2] = gd[m, jb + 1]
+        gb[m, 3] = gr[m, jb + 1]
 
 
 @nb.njit(cache=True, nogil=True)
-def _pass_kernel(k, c, static_force, a0, Kr_w, M_w, coup, diag_rail, p, q, l, x_nodes0, dt, speed, x_start,
-                 n_steps, rough, windowed, start, u0,
-                 mv, cv, kv_eff_inv, fv, z0, Gc, P0, cross, tol, hist_nodes):
-    beta, gamma = 0.25, 0.5
+def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start,
+                 n_steps, rough, windowed, start, nw, u0d, u0r,
+                 z0, zc, Az, Av, Aa, zu, Gc, P0, cross, tol, hist_nodes):
+    beta, gamma = NEWMARK_BETA, NEWMARK_GAMMA
     a0c = 1.0 / (beta * dt * dt)
     a1c = gamma / (beta * dt)
     a2c = 1.0 / (beta * dt)
     a3c = 1.0 / (2.0 * beta) - 1.0
     a4c = gamma / beta - 1.0
     a5c = dt / 2.0 * (gamma / beta - 2.0)
-    nd = u0.shape[0]
-    nw = nd // 2
-    npd = nd + 2 * OFF
     window = (nw - 2) // 2  # offset of the wheel's bay inside the window (when windowed)
 
-    C_w_base = p * M_w + q * Kr_w
-    Md = _diagonals(M_w)
-    Cbase_d = _diagonals(C_w_base)
-    Cd = np.empty_like(Cbase_d)
-    _damping_diagonals(Cd, Cbase_d, c, start, nw)
-    Kinv = _window_inverse(Kr_w, M_w, C_w_base, k, c, start, a0c, a1c)
-    Kinv2 = np.empty_like(Kinv)
-    shifts = 0
+    # constant node blocks (see simulate_pass): mass and rail-stiffness diagonal blocks
+    # (00, 01, 11) and couplings to the next node (row-major), the effective matrix's rail
+    # diagonal block and coupling, Rayleigh factors
+    Mg, Mc, Kg, Kc, a_rail, Bc, p, q = blocks
+    B = Bc.reshape(2, 2)
 
-    # window state vectors, padded by OFF zeros on both sides for the band predictor
-    u = np.zeros(npd)
-    u[OFF:OFF + nd] = u0
-    v = np.zeros(npd)
-    acc = np.zeros(npd)
-    uold = np.zeros(npd)
-    rhs = np.zeros(npd)
-    y1 = np.zeros(npd)
-    y2 = np.zeros(npd)
-    ufree = np.zeros(npd)
-    gvec = np.zeros(npd)
+    # node-wise window state, one zero node either side: index j + 1 is window node j
+    npd = nw + 2
+    ud = np.zeros(npd)
+    ur = np.zeros(npd)
+    ud[1:nw + 1] = u0d
+    ur[1:nw + 1] = u0r
+    vd = np.zeros(npd)
+    vr = np.zeros(npd)
+    ad = np.zeros(npd)
+    ar = np.zeros(npd)
+    Yd = np.zeros(npd)  # predictor parts multiplied by M, by Kr and by the sleeper dampers
+    Yr = np.zeros(npd)
+    Qd = np.zeros(npd)
+    Qr = np.zeros(npd)
+    Dd = np.zeros(npd)
+    rd = np.zeros(nw)   # effective load
+    rr = np.zeros(nw)
+    fd = np.zeros(nw)   # free response (no contact force)
+    fr = np.zeros(nw)
+    td = np.zeros(nw)   # new displacement
+    tr = np.zeros(nw)
+    sd = np.zeros(nw)   # cross-iteration: trial load
+    sr = np.zeros(nw)
+    a00 = np.empty(nw)
+    sinv = np.empty((nw, 3))
+    qr = np.empty((nw, 4))
+    gd = np.zeros((4, nw))
+    gr = np.zeros((4, nw))
+    gb = np.zeros((4, 4))
+    _factor_window(a_rail, B, k, c, a1c, start, a00, sinv, qr)
+    jb_resp = -1  # bay whose unit responses gd, gr hold
 
     z = z0.copy()
     zd = np.zeros(3)
     zdd = np.zeros(3)
-    zu = np.empty(3)
-    for i in range(3):
-        zu[i] = -kv_eff_inv[i, 2]  # response to a unit contact force (it acts upward on the wheel)
-    rv = np.empty(3)
     zfree = np.empty(3)
 
     P = np.empty(n_steps + 1)
@@ -462,21 +511,19 @@ def _pass_kernel(k, c, static_force, a0, Kr_w, M_w, coup, diag_rail, p, q, l, x_
 
     for j in range(nw):
         g = start + j
-        R = static_force[g] + k[g] * u[OFF + 2 * j]
+        R = static_force[g] + k[g] * ud[j + 1]
         if R > peak[g]:
             peak[g] = R
     for m in range(nh):
         g = hist_nodes[m]
         if g >= start and g < start + nw:
-            hist[0, m] = static_force[g] + k[g] * u[OFF + 2 * (g - start)]
+            hist[0, m] = static_force[g] + k[g] * ud[g - start + 1]
         else:
             hist[0, m] = static_force[g]
 
     Pn = P0
     tn = np.sqrt(Gc * P0 ** (2.0 / 3.0) / Gc)  # sqrt(delta / G) of the static contact
-    Nsh = np.empty(4)
-    # Loops below run over range(nd) with the padding offset inside the index: LLVM vectorises
-    # those, not loops over range(OFF, OFF + nd).
+    tn_prev = tn
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
         s = (x - x_nodes0) / l
@@ -485,77 +532,79 @@ def _pass_kernel(k, c, static_force, a0, Kr_w, M_w, coup, diag_rail, p, q, l, x_
         if windowed and start < e - window:
             while start < e - window:
                 # drop the node behind the wheel, append an unloaded (clamped) node ahead
-                for i in range(OFF, OFF + nd - 2):
-                    u[i] = u[i + 2]
-                    v[i] = v[i + 2]
-                    acc[i] = acc[i + 2]
-                for i in range(OFF + nd - 2, OFF + nd):
-                    u[i] = 0.0
-                    v[i] = 0.0
-                    acc[i] = 0.0
+                for j in range(1, nw):
+                    ud[j] = ud[j + 1]
+                    ur[j] = ur[j + 1]
+                    vd[j] = vd[j + 1]
+                    vr[j] = vr[j + 1]
+                    ad[j] = ad[j + 1]
+                    ar[j] = ar[j + 1]
+                ud[nw] = 0.0
+                ur[nw] = 0.0
+                vd[nw] = 0.0
+                vr[nw] = 0.0
+                ad[nw] = 0.0
+                ar[nw] = 0.0
                 start += 1
-                shifts += 1
-                if shifts % 64 == 0:
-                    # a fresh inverse now and then keeps round-off of the updates from building up
-                    Kinv = _window_inverse(Kr_w, M_w, C_w_base, k, c, start, a0c, a1c)
-                else:
-                    g = start + nw - 1  # the node that entered the window
-                    _shift_inverse(Kinv, Kinv2, coup, diag_rail[0, 0] + k[g] + a1c * c[g],
-                                   diag_rail[0, 1], diag_rail[1, 1])
-                    Kinv, Kinv2 = Kinv2, Kinv
-            _damping_diagonals(Cd, Cbase_d, c, start, nw)
-        loc = 2 * (e - start)  # first DOF of the wheel's bay in the (unpadded) window
+            _factor_window(a_rail, B, k, c, a1c, start, a00, sinv, qr)
+            jb_resp = -1
+        jb = e - start  # window node at the start of the wheel's bay
+        if jb != jb_resp:
+            _unit_responses(sinv, qr, jb, gd, gr, sd, sr, gb)
+            jb_resp = jb
         xi2 = xi * xi
         xi3 = xi2 * xi
-        Nsh[0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
-        Nsh[1] = l * (xi - 2.0 * xi2 + xi3)
-        Nsh[2] = 3.0 * xi2 - 2.0 * xi3
-        Nsh[3] = l * (-xi2 + xi3)
+        N0 = 1.0 - 3.0 * xi2 + 2.0 * xi3
+        N1 = l * (xi - 2.0 * xi2 + xi3)
+        N2 = 3.0 * xi2 - 2.0 * xi3
+        N3 = l * (-xi2 + xi3)
 
-        # Newmark predictor: rhs = M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a)
-        for ii in range(nd):
-            i = ii + OFF
-            y1[i] = a0c * u[i] + a2c * v[i] + a3c * acc[i]
-            y2[i] = a1c * u[i] + a4c * v[i] + a5c * acc[i]
-        _predictor(Md, Cd, y1, y2, rhs, nd)
-        _matvec(Kinv, rhs, ufree, nd)
+        # Newmark effective load M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a), with
+        # C = p M + q Kr + diag(c): M (y1 + p y2) + Kr (q y2) + c y2
+        for j in range(1, nw + 1):
+            y1d = a0c * ud[j] + a2c * vd[j] + a3c * ad[j]
+            y1r = a0c * ur[j] + a2c * vr[j] + a3c * ar[j]
+            y2d = a1c * ud[j] + a4c * vd[j] + a5c * ad[j]
+            y2r = a1c * ur[j] + a4c * vr[j] + a5c * ar[j]
+            Yd[j] = y1d + p * y2d
+            Yr[j] = y1r + p * y2r
+            Qd[j] = q * y2d
+            Qr[j] = q * y2r
+            Dd[j] = y2d
+        for j in range(nw):
+            i = j + 1
+            rd[j] = (Mg[0] * Yd[i] + Mg[1] * Yr[i] + Mc[0] * (Yd[i + 1] + Yd[i - 1]) + Mc[1] * Yr[i + 1]
+                     + Mc[2] * Yr[i - 1]
+                     + Kg[0] * Qd[i] + Kg[1] * Qr[i] + Kc[0] * (Qd[i + 1] + Qd[i - 1]) + Kc[1] * Qr[i + 1]
+                     + Kc[2] * Qr[i - 1]
+                     + c[start + j] * Dd[i])
+            rr[j] = (Mg[1] * Yd[i] + Mg[2] * Yr[i] + Mc[2] * Yd[i + 1] + Mc[1] * Yd[i - 1]
+                     + Mc[3] * (Yr[i + 1] + Yr[i - 1])
+                     + Kg[1] * Qd[i] + Kg[2] * Qr[i] + Kc[2] * Qd[i + 1] + Kc[1] * Qd[i - 1]
+                     + Kc[3] * (Qr[i + 1] + Qr[i - 1]))
+        _twisted_solve(sinv, qr, rd, rr, fd, fr)
 
         for i in range(3):
-            s3 = fv[i]
-            for jj in range(3):
-                s3 += mv[i, jj] * (a0c * z[jj] + a2c * zd[jj] + a3c * zdd[jj]) \
-                    + cv[i, jj] * (a1c * z[jj] + a4c * zd[jj] + a5c * zdd[jj])
-            rv[i] = s3
-        for i in range(3):
-            s3 = 0.0
-            for jj in range(3):
-                s3 += kv_eff_inv[i, jj] * rv[jj]
-            zfree[i] = s3
-
+            zfree[i] = (zc[i] + Az[i, 0] * z[0] + Az[i, 1] * z[1] + Az[i, 2] * z[2]
+                        + Av[i, 0] * zd[0] + Av[i, 1] * zd[1] + Av[i, 2] * zd[2]
+                        + Aa[i, 0] * zdd[0] + Aa[i, 1] * zdd[1] + Aa[i, 2] * zdd[2])
         ie = 2 * e
-        wr_free = 0.0
-        for m in range(4):
-            wr_free += Nsh[m] * (a0[ie + m] + ufree[OFF + loc + m])
+        wr_free = (N0 * (a0[ie] + fd[jb]) + N1 * (a0[ie + 1] + fr[jb])
+                   + N2 * (a0[ie + 2] + fd[jb + 1]) + N3 * (a0[ie + 3] + fr[jb + 1]))
         delta_free = zfree[2] - wr_free + rough[n]
 
         if not cross:
-            # unit-load response: rows of the (symmetric) inverse at the bay's DOFs
-            for ii in range(nd):
-                gvec[ii + OFF] = (Nsh[0] * Kinv[loc, ii] + Nsh[1] * Kinv[loc + 1, ii]
-                                  + Nsh[2] * Kinv[loc + 2, ii] + Nsh[3] * Kinv[loc + 3, ii])
             ft = 0.0
             for m in range(4):
-                ft += Nsh[m] * gvec[OFF + loc + m]
-            Pn, tn = solve_condensed(delta_free, ft - zu[2], Gc, tn)
-            # state update fused in one loop: new displacement, then Newmark acceleration and
-            # velocity (u holds u_n until it is overwritten)
-            for ii in range(nd):
-                i = ii + OFF
-                unew = ufree[i] + Pn * gvec[i]
-                an = a0c * (unew - u[i]) - a2c * v[i] - a3c * acc[i]
-                v[i] = v[i] + dt * ((1.0 - gamma) * acc[i] + gamma * an)
-                acc[i] = an
-                u[i] = unew
+                Nm = N0 if m == 0 else (N1 if m == 1 else (N2 if m == 2 else N3))
+                ft += Nm * (gb[m, 0] * N0 + gb[m, 1] * N1 + gb[m, 2] * N2 + gb[m, 3] * N3)
+            t_guess = 2.0 * tn - tn_prev if tn_prev > 0.0 else tn  # linear extrapolation
+            tn_prev = tn
+            Pn, tn = solve_condensed(delta_free, ft - zu[2], Gc, t_guess)
+            c0, c1, c2, c3 = Pn * N0, Pn * N1, Pn * N2, Pn * N3
+            for j in range(nw):
+                td[j] = fd[j] + c0 * gd[0, j] + c1 * gd[1, j] + c2 * gd[2, j] + c3 * gd[3, j]
+                tr[j] = fr[j] + c0 * gr[0, j] + c1 * gr[1, j] + c2 * gr[2, j] + c3 * gr[3, j]
             total_iter += 1
         else:
             # Lei's cross-iteration: every iteration solves both subsystems with the trial force
@@ -563,43 +612,52 @@ def _pass_kernel(k, c, static_force, a0, Kr_w, M_w, coup, diag_rail, p, q, l, x_
             omega = 1.0
             prev_err = 1e300
             converged = False
-            for it in range(200):
-                for ii in range(nd):
-                    y1[ii + OFF] = rhs[ii + OFF]
-                for m in range(4):
-                    y1[OFF + loc + m] += Ptrial * Nsh[m]
-                _matvec(Kinv, y1, gvec, nd)
+            for it in range(201):
+                for j in range(nw):
+                    sd[j] = rd[j]
+                    sr[j] = rr[j]
+                sd[jb] += Ptrial * N0
+                sr[jb] += Ptrial * N1
+                sd[jb + 1] += Ptrial * N2
+                sr[jb + 1] += Ptrial * N3
+                _twisted_solve(sinv, qr, sd, sr, td, tr)
+                if converged:
+                    break  # td, tr: the track under the converged force
+                if it == 200:
+                    raise RuntimeError("cross-iteration did not converge in 200 iterations; reduce dt")
                 zw_t = zfree[2] + Ptrial * zu[2]
-                wr_t = 0.0
-                for m in range(4):
-                    wr_t += Nsh[m] * (a0[ie + m] + gvec[OFF + loc + m])
+                wr_t = (N0 * (a0[ie] + td[jb]) + N1 * (a0[ie + 1] + tr[jb])
+                        + N2 * (a0[ie + 2] + td[jb + 1]) + N3 * (a0[ie + 3] + tr[jb + 1]))
                 d = zw_t - wr_t + rough[n]
                 Pnew = (d / Gc) ** 1.5 if d > 0.0 else 0.0
                 err = abs(Pnew - Ptrial)
                 total_iter += 1
                 if err <= tol * P0:
-                    Ptrial = Pnew
                     converged = True
-                    break
+                    Ptrial = Pnew
+                    continue
                 if err > prev_err:
                     omega *= 0.5  # the fixed-point iteration diverges: under-relax
                 prev_err = err
                 Ptrial = Ptrial + omega * (Pnew - Ptrial)
-            if not converged:
-                raise RuntimeError("cross-iteration did not converge in 200 iterations; reduce dt")
             Pn = Ptrial
-            for ii in range(nd):
-                y1[ii + OFF] = rhs[ii + OFF]
-            for m in range(4):
-                y1[OFF + loc + m] += Pn * Nsh[m]
-            for ii in range(nd):
-                uold[ii + OFF] = u[ii + OFF]
-            _matvec(Kinv, y1, u, nd)
-            for ii in range(nd):
-                i = ii + OFF
-                an = a0c * (u[i] - uold[i]) - a2c * v[i] - a3c * acc[i]
-                v[i] = v[i] + dt * ((1.0 - gamma) * acc[i] + gamma * an)
-                acc[i] = an
+
+        # Newmark update of the window (u_n is overwritten last) and the sleeper-force peaks
+        for j in range(nw):
+            i = j + 1
+            an = a0c * (td[j] - ud[i]) - a2c * vd[i] - a3c * ad[i]
+            vd[i] = vd[i] + dt * ((1.0 - gamma) * ad[i] + gamma * an)
+            ad[i] = an
+            ud[i] = td[j]
+            an = a0c * (tr[j] - ur[i]) - a2c * vr[i] - a3c * ar[i]
+            vr[i] = vr[i] + dt * ((1.0 - gamma) * ar[i] + gamma * an)
+            ar[i] = an
+            ur[i] = tr[j]
+        for j in range(nw):
+            g = start + j
+            R = static_force[g] + k[g] * ud[j + 1] + c[g] * vd[j + 1]
+            if R > peak[g]:
+                peak[g] = R
 
         for i in range(3):
             znew = zfree[i] + Pn * zu[i]
@@ -610,16 +668,11 @@ def _pass_kernel(k, c, static_force, a0, Kr_w, M_w, coup, diag_rail, p, q, l, x_
 
         P[n] = Pn
         zw_hist[n] = z[2]
-        for j in range(nw):
-            g = start + j
-            R = static_force[g] + k[g] * u[OFF + 2 * j] + c[g] * v[OFF + 2 * j]
-            if R > peak[g]:
-                peak[g] = R
         for m in range(nh):
             g = hist_nodes[m]
             if g >= start and g < start + nw:
-                jj = OFF + 2 * (g - start)
-                hist[n, m] = static_force[g] + k[g] * u[jj] + c[g] * v[jj]
+                i = g - start + 1
+                hist[n, m] = static_force[g] + k[g] * ud[i] + c[g] * vd[i]
             else:
                 hist[n, m] = static_force[g]
 
