@@ -298,12 +298,15 @@ def _evaluate_roughness(roughness, position):
 
 
 # ----------------------------------------------------------------------------- kernel
+# Fused multiply-add only (no reassociation): the step is a chain of dependent sums, and an FMA
+# halves its latency while keeping results independent of the compiler's vectorisation choices.
+_FAST = {"contract"}
 # The window's state is stored node-wise (displacement and rotation in separate arrays) with one
 # always-zero node on either side, so the three-node stencils of the predictor need no boundary
 # branches and the loops over nodes vectorise.
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
 def _twisted_factor(a00, a01, a11, B, sinv, qr):
     """Twisted (two-sided) block LDL^T factorisation of a symmetric block-tridiagonal matrix.
 
@@ -362,7 +365,7 @@ def _twisted_factor(a00, a01, a11, B, sinv, qr):
     sinv[m, 0], sinv[m, 1], sinv[m, 2] = s11 / det, -s01 / det, s00 / det
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
 def _twisted_solve(sinv, qr, rd, rr, xd, xr):
     """Solve with the factors of :func:`_twisted_factor`: ``rd, rr`` -> ``xd, xr`` (node-wise
     displacement and rotation parts; ``xd, xr`` hold the intermediate vectors too)."""
@@ -444,7 +447,34 @@ def _unit_responses(sinv, qr, jb, gd, gr, rd, rr, gb):
         gb[m, 3] = gr[m, jb + 1]
 
 
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
+def _newmark_update(t, u, v, a, Y, Z, n, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma):
+    """Newmark update of one DOF family of the window (displacements ``t`` new, ``u`` old), and
+    its parts of the next step's effective load: ``Y = y1 + p y2`` (times M) and ``Z = y2``
+    (times ``q Kr`` and the dampers), with ``y1 = a0 u + a2 v + a3 a``, ``y2 = a1 u + a4 v + a5 a``.
+    A loop of its own over few arrays, so that it vectorises."""
+    for j in range(n):
+        i = j + 1
+        un = t[j]
+        an = a0c * (un - u[i]) - a2c * v[i] - a3c * a[i]
+        vn = v[i] + dt * ((1.0 - gamma) * a[i] + gamma * an)
+        u[i] = un
+        v[i] = vn
+        a[i] = an
+        y2 = a1c * un + a4c * vn + a5c * an
+        Y[i] = (a0c * un + a2c * vn) + (a3c * an + p * y2)
+        Z[i] = y2
+
+
 @nb.njit(cache=True, nogil=True)
+def _shift(x, n):
+    """Move a node-wise window array on by one node (index 1 .. n are the window's nodes)."""
+    for j in range(1, n):
+        x[j] = x[j + 1]
+    x[n] = 0.0
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
 def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start,
                  n_steps, rough, windowed, start, nw, u0d, u0r,
                  z0, zc, Az, Av, Aa, zu, Gc, P0, cross, tol, hist_nodes):
@@ -463,7 +493,8 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     Mg, Mc, Kg, Kc, a_rail, Bc, p, q = blocks
     B = Bc.reshape(2, 2)
 
-    # node-wise window state, one zero node either side: index j + 1 is window node j
+    # Node-wise window state, one always-zero node either side: index j + 1 is window node j.
+    # Y, Z: the node parts of the next step's effective load (see _newmark_update).
     npd = nw + 2
     ud = np.zeros(npd)
     ur = np.zeros(npd)
@@ -473,11 +504,16 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     vr = np.zeros(npd)
     ad = np.zeros(npd)
     ar = np.zeros(npd)
-    Yd = np.zeros(npd)  # predictor parts multiplied by M, by Kr and by the sleeper dampers
+    Yd = np.zeros(npd)
     Yr = np.zeros(npd)
-    Qd = np.zeros(npd)
-    Qr = np.zeros(npd)
-    Dd = np.zeros(npd)
+    Zd = np.zeros(npd)
+    Zr = np.zeros(npd)
+    # the window's supports and sleeper-force peaks, copied so the hot loops index contiguously
+    kw = k[start:start + nw].copy()
+    cw = c[start:start + nw].copy()
+    sw = static_force[start:start + nw].copy()
+    peak = static_force.copy()
+    pw = sw.copy()
     rd = np.zeros(nw)   # effective load
     rr = np.zeros(nw)
     fd = np.zeros(nw)   # free response (no contact force)
@@ -504,16 +540,12 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     zw_hist = np.empty(n_steps + 1)
     P[0] = P0
     zw_hist[0] = z[2]
-    peak = static_force.copy()
     nh = hist_nodes.shape[0]
     hist = np.empty((n_steps + 1, nh))
     total_iter = 0
 
     for j in range(nw):
-        g = start + j
-        R = static_force[g] + k[g] * ud[j + 1]
-        if R > peak[g]:
-            peak[g] = R
+        pw[j] = max(pw[j], sw[j] + kw[j] * ud[j + 1])
     for m in range(nh):
         g = hist_nodes[m]
         if g >= start and g < start + nw:
@@ -524,28 +556,34 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     Pn = P0
     tn = np.sqrt(Gc * P0 ** (2.0 / 3.0) / Gc)  # sqrt(delta / G) of the static contact
     tn_prev = tn
+    # the initial state's load parts (the state is static: v = a = 0)
+    for j in range(1, nw + 1):
+        Zd[j] = a1c * ud[j]
+        Zr[j] = a1c * ur[j]
+        Yd[j] = a0c * ud[j] + p * Zd[j]
+        Yr[j] = a0c * ur[j] + p * Zr[j]
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
         s = (x - x_nodes0) / l
-        e = int(np.floor(s + 1e-12))
+        e = int(s + 1e-12)  # s > 0: truncation is floor
         xi = s - e
         if windowed and start < e - window:
             while start < e - window:
                 # drop the node behind the wheel, append an unloaded (clamped) node ahead
-                for j in range(1, nw):
-                    ud[j] = ud[j + 1]
-                    ur[j] = ur[j + 1]
-                    vd[j] = vd[j + 1]
-                    vr[j] = vr[j + 1]
-                    ad[j] = ad[j + 1]
-                    ar[j] = ar[j + 1]
-                ud[nw] = 0.0
-                ur[nw] = 0.0
-                vd[nw] = 0.0
-                vr[nw] = 0.0
-                ad[nw] = 0.0
-                ar[nw] = 0.0
+                peak[start] = max(peak[start], pw[0])
+                for x_ in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
+                    _shift(x_, nw)
+                for j in range(nw - 1):
+                    kw[j] = kw[j + 1]
+                    cw[j] = cw[j + 1]
+                    sw[j] = sw[j + 1]
+                    pw[j] = pw[j + 1]
                 start += 1
+                g = start + nw - 1
+                kw[nw - 1] = k[g]
+                cw[nw - 1] = c[g]
+                sw[nw - 1] = static_force[g]
+                pw[nw - 1] = peak[g]
             _factor_window(a_rail, B, k, c, a1c, start, a00, sinv, qr)
             jb_resp = -1
         jb = e - start  # window node at the start of the wheel's bay
@@ -560,51 +598,42 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
         N3 = l * (-xi2 + xi3)
 
         # Newmark effective load M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a), with
-        # C = p M + q Kr + diag(c): M (y1 + p y2) + Kr (q y2) + c y2
-        for j in range(1, nw + 1):
-            y1d = a0c * ud[j] + a2c * vd[j] + a3c * ad[j]
-            y1r = a0c * ur[j] + a2c * vr[j] + a3c * ar[j]
-            y2d = a1c * ud[j] + a4c * vd[j] + a5c * ad[j]
-            y2r = a1c * ur[j] + a4c * vr[j] + a5c * ar[j]
-            Yd[j] = y1d + p * y2d
-            Yr[j] = y1r + p * y2r
-            Qd[j] = q * y2d
-            Qr[j] = q * y2r
-            Dd[j] = y2d
+        # C = p M + q Kr + diag(c), i.e. M Y + q Kr Z + c Z (sums written as trees: they are on
+        # the critical path of the step)
         for j in range(nw):
             i = j + 1
-            rd[j] = (Mg[0] * Yd[i] + Mg[1] * Yr[i] + Mc[0] * (Yd[i + 1] + Yd[i - 1]) + Mc[1] * Yr[i + 1]
-                     + Mc[2] * Yr[i - 1]
-                     + Kg[0] * Qd[i] + Kg[1] * Qr[i] + Kc[0] * (Qd[i + 1] + Qd[i - 1]) + Kc[1] * Qr[i + 1]
-                     + Kc[2] * Qr[i - 1]
-                     + c[start + j] * Dd[i])
-            rr[j] = (Mg[1] * Yd[i] + Mg[2] * Yr[i] + Mc[2] * Yd[i + 1] + Mc[1] * Yd[i - 1]
-                     + Mc[3] * (Yr[i + 1] + Yr[i - 1])
-                     + Kg[1] * Qd[i] + Kg[2] * Qr[i] + Kc[2] * Qd[i + 1] + Kc[1] * Qd[i - 1]
-                     + Kc[3] * (Qr[i + 1] + Qr[i - 1]))
+            rd[j] = (((Mg[0] * Yd[i] + Mg[1] * Yr[i]) + (Mc[0] * (Yd[i + 1] + Yd[i - 1])
+                      + (Mc[1] * Yr[i + 1] + Mc[2] * Yr[i - 1])))
+                     + q * ((Kg[0] * Zd[i] + Kg[1] * Zr[i]) + (Kc[0] * (Zd[i + 1] + Zd[i - 1])
+                            + (Kc[1] * Zr[i + 1] + Kc[2] * Zr[i - 1])))
+                     + cw[j] * Zd[i])
+            rr[j] = (((Mg[1] * Yd[i] + Mg[2] * Yr[i]) + (Mc[3] * (Yr[i + 1] + Yr[i - 1])
+                      + (Mc[2] * Yd[i + 1] + Mc[1] * Yd[i - 1])))
+                     + q * ((Kg[1] * Zd[i] + Kg[2] * Zr[i]) + (Kc[3] * (Zr[i + 1] + Zr[i - 1])
+                            + (Kc[2] * Zd[i + 1] + Kc[1] * Zd[i - 1]))))
         _twisted_solve(sinv, qr, rd, rr, fd, fr)
 
         for i in range(3):
-            zfree[i] = (zc[i] + Az[i, 0] * z[0] + Az[i, 1] * z[1] + Az[i, 2] * z[2]
-                        + Av[i, 0] * zd[0] + Av[i, 1] * zd[1] + Av[i, 2] * zd[2]
-                        + Aa[i, 0] * zdd[0] + Aa[i, 1] * zdd[1] + Aa[i, 2] * zdd[2])
+            zfree[i] = (zc[i] + (Az[i, 0] * z[0] + Az[i, 1] * z[1] + Az[i, 2] * z[2])
+                        + (Av[i, 0] * zd[0] + Av[i, 1] * zd[1] + Av[i, 2] * zd[2])
+                        + (Aa[i, 0] * zdd[0] + Aa[i, 1] * zdd[1] + Aa[i, 2] * zdd[2]))
         ie = 2 * e
-        wr_free = (N0 * (a0[ie] + fd[jb]) + N1 * (a0[ie + 1] + fr[jb])
-                   + N2 * (a0[ie + 2] + fd[jb + 1]) + N3 * (a0[ie + 3] + fr[jb + 1]))
+        wr_free = ((N0 * (a0[ie] + fd[jb]) + N1 * (a0[ie + 1] + fr[jb]))
+                   + (N2 * (a0[ie + 2] + fd[jb + 1]) + N3 * (a0[ie + 3] + fr[jb + 1])))
         delta_free = zfree[2] - wr_free + rough[n]
 
         if not cross:
-            ft = 0.0
-            for m in range(4):
-                Nm = N0 if m == 0 else (N1 if m == 1 else (N2 if m == 2 else N3))
-                ft += Nm * (gb[m, 0] * N0 + gb[m, 1] * N1 + gb[m, 2] * N2 + gb[m, 3] * N3)
+            ft = (N0 * (gb[0, 0] * N0 + gb[0, 1] * N1 + gb[0, 2] * N2 + gb[0, 3] * N3)
+                  + N1 * (gb[1, 0] * N0 + gb[1, 1] * N1 + gb[1, 2] * N2 + gb[1, 3] * N3)
+                  + N2 * (gb[2, 0] * N0 + gb[2, 1] * N1 + gb[2, 2] * N2 + gb[2, 3] * N3)
+                  + N3 * (gb[3, 0] * N0 + gb[3, 1] * N1 + gb[3, 2] * N2 + gb[3, 3] * N3))
             t_guess = 2.0 * tn - tn_prev if tn_prev > 0.0 else tn  # linear extrapolation
             tn_prev = tn
             Pn, tn = solve_condensed(delta_free, ft - zu[2], Gc, t_guess)
             c0, c1, c2, c3 = Pn * N0, Pn * N1, Pn * N2, Pn * N3
             for j in range(nw):
-                td[j] = fd[j] + c0 * gd[0, j] + c1 * gd[1, j] + c2 * gd[2, j] + c3 * gd[3, j]
-                tr[j] = fr[j] + c0 * gr[0, j] + c1 * gr[1, j] + c2 * gr[2, j] + c3 * gr[3, j]
+                td[j] = fd[j] + ((c0 * gd[0, j] + c1 * gd[1, j]) + (c2 * gd[2, j] + c3 * gd[3, j]))
+                tr[j] = fr[j] + ((c0 * gr[0, j] + c1 * gr[1, j]) + (c2 * gr[2, j] + c3 * gr[3, j]))
             total_iter += 1
         else:
             # Lei's cross-iteration: every iteration solves both subsystems with the trial force
@@ -642,22 +671,10 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
                 Ptrial = Ptrial + omega * (Pnew - Ptrial)
             Pn = Ptrial
 
-        # Newmark update of the window (u_n is overwritten last) and the sleeper-force peaks
+        _newmark_update(td, ud, vd, ad, Yd, Zd, nw, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
+        _newmark_update(tr, ur, vr, ar, Yr, Zr, nw, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
         for j in range(nw):
-            i = j + 1
-            an = a0c * (td[j] - ud[i]) - a2c * vd[i] - a3c * ad[i]
-            vd[i] = vd[i] + dt * ((1.0 - gamma) * ad[i] + gamma * an)
-            ad[i] = an
-            ud[i] = td[j]
-            an = a0c * (tr[j] - ur[i]) - a2c * vr[i] - a3c * ar[i]
-            vr[i] = vr[i] + dt * ((1.0 - gamma) * ar[i] + gamma * an)
-            ar[i] = an
-            ur[i] = tr[j]
-        for j in range(nw):
-            g = start + j
-            R = static_force[g] + k[g] * ud[j + 1] + c[g] * vd[j + 1]
-            if R > peak[g]:
-                peak[g] = R
+            pw[j] = max(pw[j], sw[j] + (kw[j] * ud[j + 1] + cw[j] * vd[j + 1]))
 
         for i in range(3):
             znew = zfree[i] + Pn * zu[i]
@@ -676,4 +693,6 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
             else:
                 hist[n, m] = static_force[g]
 
+    for j in range(nw):
+        peak[start + j] = max(peak[start + j], pw[j])
     return P, zw_hist, peak, hist, total_iter
