@@ -495,7 +495,10 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
 
     # Node-wise window state, one always-zero node either side: index j + 1 is window node j.
     # Y, Z: the node parts of the next step's effective load (see _newmark_update).
-    npd = nw + 2
+    # The vectorised loops run over nv >= nw nodes, a multiple of the vector width: the extra
+    # nodes have no stiffness, no load and no unit response, so they stay exactly zero.
+    nv = (nw + 7) // 8 * 8
+    npd = nv + 2
     ud = np.zeros(npd)
     ur = np.zeros(npd)
     ud[1:nw + 1] = u0d
@@ -509,24 +512,27 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     Zd = np.zeros(npd)
     Zr = np.zeros(npd)
     # the window's supports and sleeper-force peaks, copied so the hot loops index contiguously
-    kw = k[start:start + nw].copy()
-    cw = c[start:start + nw].copy()
-    sw = static_force[start:start + nw].copy()
+    kw = np.zeros(nv)
+    cw = np.zeros(nv)
+    sw = np.zeros(nv)
+    kw[:nw] = k[start:start + nw]
+    cw[:nw] = c[start:start + nw]
+    sw[:nw] = static_force[start:start + nw]
     peak = static_force.copy()
     pw = sw.copy()
-    rd = np.zeros(nw)   # effective load
-    rr = np.zeros(nw)
-    fd = np.zeros(nw)   # free response (no contact force)
-    fr = np.zeros(nw)
-    td = np.zeros(nw)   # new displacement
-    tr = np.zeros(nw)
-    sd = np.zeros(nw)   # cross-iteration: trial load
-    sr = np.zeros(nw)
+    rd = np.zeros(nv)   # effective load
+    rr = np.zeros(nv)
+    fd = np.zeros(nv)   # free response (no contact force)
+    fr = np.zeros(nv)
+    td = np.zeros(nv)   # new displacement
+    tr = np.zeros(nv)
+    sd = np.zeros(nv)   # cross-iteration: trial load
+    sr = np.zeros(nv)
     a00 = np.empty(nw)
     sinv = np.empty((nw, 3))
     qr = np.empty((nw, 4))
-    gd = np.zeros((4, nw))
-    gr = np.zeros((4, nw))
+    gd = np.zeros((4, nv))
+    gr = np.zeros((4, nv))
     gb = np.zeros((4, 4))
     _factor_window(a_rail, B, k, c, a1c, start, a00, sinv, qr)
     jb_resp = -1  # bay whose unit responses gd, gr hold
@@ -556,6 +562,7 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     Pn = P0
     tn = np.sqrt(Gc * P0 ** (2.0 / 3.0) / Gc)  # sqrt(delta / G) of the static contact
     tn_prev = tn
+    tn_prev2 = tn
     # the initial state's load parts (the state is static: v = a = 0)
     for j in range(1, nw + 1):
         Zd[j] = a1c * ud[j]
@@ -600,7 +607,7 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
         # Newmark effective load M (a0 u + a2 v + a3 a) + C (a1 u + a4 v + a5 a), with
         # C = p M + q Kr + diag(c), i.e. M Y + q Kr Z + c Z (sums written as trees: they are on
         # the critical path of the step)
-        for j in range(nw):
+        for j in range(nv):
             i = j + 1
             rd[j] = (((Mg[0] * Yd[i] + Mg[1] * Yr[i]) + (Mc[0] * (Yd[i + 1] + Yd[i - 1])
                       + (Mc[1] * Yr[i + 1] + Mc[2] * Yr[i - 1])))
@@ -611,27 +618,30 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
                       + (Mc[2] * Yd[i + 1] + Mc[1] * Yd[i - 1])))
                      + q * ((Kg[1] * Zd[i] + Kg[2] * Zr[i]) + (Kc[3] * (Zr[i + 1] + Zr[i - 1])
                             + (Kc[2] * Zd[i + 1] + Kc[1] * Zd[i - 1]))))
-        _twisted_solve(sinv, qr, rd, rr, fd, fr)
-
         for i in range(3):
             zfree[i] = (zc[i] + (Az[i, 0] * z[0] + Az[i, 1] * z[1] + Az[i, 2] * z[2])
                         + (Av[i, 0] * zd[0] + Av[i, 1] * zd[1] + Av[i, 2] * zd[2])
                         + (Aa[i, 0] * zdd[0] + Aa[i, 1] * zdd[1] + Aa[i, 2] * zdd[2]))
         ie = 2 * e
-        wr_free = ((N0 * (a0[ie] + fd[jb]) + N1 * (a0[ie + 1] + fr[jb]))
-                   + (N2 * (a0[ie + 2] + fd[jb + 1]) + N3 * (a0[ie + 3] + fr[jb + 1])))
-        delta_free = zfree[2] - wr_free + rough[n]
-
+        wa = N0 * a0[ie] + N1 * a0[ie + 1] + N2 * a0[ie + 2] + N3 * a0[ie + 3]  # unloaded rail
         if not cross:
+            _twisted_solve(sinv, qr, rd, rr, fd, fr)
+            delta_free = zfree[2] - (wa + (N0 * fd[jb] + N1 * fr[jb]) + (N2 * fd[jb + 1] + N3 * fr[jb + 1])) + rough[n]
             ft = (N0 * (gb[0, 0] * N0 + gb[0, 1] * N1 + gb[0, 2] * N2 + gb[0, 3] * N3)
                   + N1 * (gb[1, 0] * N0 + gb[1, 1] * N1 + gb[1, 2] * N2 + gb[1, 3] * N3)
                   + N2 * (gb[2, 0] * N0 + gb[2, 1] * N1 + gb[2, 2] * N2 + gb[2, 3] * N3)
                   + N3 * (gb[3, 0] * N0 + gb[3, 1] * N1 + gb[3, 2] * N2 + gb[3, 3] * N3))
-            t_guess = 2.0 * tn - tn_prev if tn_prev > 0.0 else tn  # linear extrapolation
+            # Newton's start: t extrapolated from the last three steps (on smooth contact this
+            # is close enough for a single iteration), the last value after a loss of contact
+            if tn_prev2 > 0.0:
+                t_guess = 3.0 * (tn - tn_prev) + tn_prev2
+            else:
+                t_guess = tn
+            tn_prev2 = tn_prev
             tn_prev = tn
             Pn, tn = solve_condensed(delta_free, ft - zu[2], Gc, t_guess)
             c0, c1, c2, c3 = Pn * N0, Pn * N1, Pn * N2, Pn * N3
-            for j in range(nw):
+            for j in range(nv):
                 td[j] = fd[j] + ((c0 * gd[0, j] + c1 * gd[1, j]) + (c2 * gd[2, j] + c3 * gd[3, j]))
                 tr[j] = fr[j] + ((c0 * gr[0, j] + c1 * gr[1, j]) + (c2 * gr[2, j] + c3 * gr[3, j]))
             total_iter += 1
@@ -655,8 +665,7 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
                 if it == 200:
                     raise RuntimeError("cross-iteration did not converge in 200 iterations; reduce dt")
                 zw_t = zfree[2] + Ptrial * zu[2]
-                wr_t = (N0 * (a0[ie] + td[jb]) + N1 * (a0[ie + 1] + tr[jb])
-                        + N2 * (a0[ie + 2] + td[jb + 1]) + N3 * (a0[ie + 3] + tr[jb + 1]))
+                wr_t = wa + (N0 * td[jb] + N1 * tr[jb]) + (N2 * td[jb + 1] + N3 * tr[jb + 1])
                 d = zw_t - wr_t + rough[n]
                 Pnew = (d / Gc) ** 1.5 if d > 0.0 else 0.0
                 err = abs(Pnew - Ptrial)
@@ -671,9 +680,9 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
                 Ptrial = Ptrial + omega * (Pnew - Ptrial)
             Pn = Ptrial
 
-        _newmark_update(td, ud, vd, ad, Yd, Zd, nw, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
-        _newmark_update(tr, ur, vr, ar, Yr, Zr, nw, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
-        for j in range(nw):
+        _newmark_update(td, ud, vd, ad, Yd, Zd, nv, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
+        _newmark_update(tr, ur, vr, ar, Yr, Zr, nv, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
+        for j in range(nv):
             pw[j] = max(pw[j], sw[j] + (kw[j] * ud[j + 1] + cw[j] * vd[j + 1]))
 
         for i in range(3):
