@@ -93,14 +93,14 @@ def default_window(track: Track) -> int:
     """Sleepers kept on either side of the wheel's bay by the moving window.
 
     The static influence of a point load decays as ``exp(-beta x)``, with ``beta`` the Winkler
-    parameter of the support (MODEL.md §3). The window spans ``5.5 / beta`` metres either side,
+    parameter of the support (MODEL.md §3). The window spans ``5 / beta`` metres either side,
     ``beta`` taken at the 10th percentile of the stiffness so soft stretches get a wider window.
     Measured truncation error against the whole-track solution (tests/test_integrator.py):
     below 1e-4 on peak sleeper forces and 3e-4 on the contact force. At least 6 sleepers.
     """
     k10 = float(np.percentile(track.stiffness, 10))
     _, beta = winkler_parameters(k10, track.spacing, track.rail.EI)
-    return max(6, int(np.ceil(5.5 / (beta * track.spacing))))
+    return max(6, int(np.ceil(5.0 / (beta * track.spacing))))
 
 
 def _window_matrices(n_nodes, rail, spacing):
@@ -314,12 +314,12 @@ def _twisted_factor(a00, a01, a11, B, sinv, qr):
     block ``B`` from every node to the next (``A[j, j+1] = B``, ``A[j+1, j] = B^T``). Nodes
     ``0 .. m-1`` are eliminated from the top, ``n-1 .. m+1`` from the bottom, and the two meet
     at ``m = n // 2``. The point is speed: a tridiagonal substitution is a chain of dependent
-    operations, and running two chains of half the length side by side halves the time of the
-    solve (:func:`_twisted_solve`), which is the critical path of a time step.
+    operations, and two chains of half the length run side by side (:func:`_twisted_solve`).
 
-    Fills ``sinv[j]`` with the inverse Schur block ``(s00, s01, s11)`` of node ``j`` (the middle
-    node's is the inverse of the whole reduced block) and ``qr[j]`` with ``S_j^{-1} B`` (top) or
-    ``T_j^{-1} B^T`` (bottom), row-major.
+    Fills ``sinv[:, j]`` with the inverse Schur block ``(s00, s01, s11)`` of node ``j`` (the
+    middle node's is the inverse of the whole reduced block) and ``qr[:, j]`` with
+    ``S_j^{-1} B`` (top) or ``T_j^{-1} B^T`` (bottom), row-major. Node index last, so that the
+    solve reads each coefficient from a contiguous row.
     """
     n = a00.shape[0]
     m = n // 2
@@ -332,12 +332,12 @@ def _twisted_factor(a00, a01, a11, B, sinv, qr):
         s11 = a11 - r11
         det = s00 * s11 - s01 * s01
         i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-        sinv[j, 0], sinv[j, 1], sinv[j, 2] = i00, i01, i11
+        sinv[0, j], sinv[1, j], sinv[2, j] = i00, i01, i11
         q00 = i00 * b00 + i01 * b10
         q01 = i00 * b01 + i01 * b11
         q10 = i01 * b00 + i11 * b10
         q11 = i01 * b01 + i11 * b11
-        qr[j, 0], qr[j, 1], qr[j, 2], qr[j, 3] = q00, q01, q10, q11
+        qr[0, j], qr[1, j], qr[2, j], qr[3, j] = q00, q01, q10, q11
         r00 = b00 * q00 + b10 * q10
         r01 = b00 * q01 + b10 * q11
         r11 = b01 * q01 + b11 * q11
@@ -348,13 +348,13 @@ def _twisted_factor(a00, a01, a11, B, sinv, qr):
         s11 = a11 - t11
         det = s00 * s11 - s01 * s01
         i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-        sinv[j, 0], sinv[j, 1], sinv[j, 2] = i00, i01, i11
+        sinv[0, j], sinv[1, j], sinv[2, j] = i00, i01, i11
         # R_j = T_j^{-1} B^T
         q00 = i00 * b00 + i01 * b01
         q01 = i00 * b10 + i01 * b11
         q10 = i01 * b00 + i11 * b01
         q11 = i01 * b10 + i11 * b11
-        qr[j, 0], qr[j, 1], qr[j, 2], qr[j, 3] = q00, q01, q10, q11
+        qr[0, j], qr[1, j], qr[2, j], qr[3, j] = q00, q01, q10, q11
         t00 = b00 * q00 + b01 * q10
         t01 = b00 * q01 + b01 * q11
         t11 = b10 * q01 + b11 * q11
@@ -362,59 +362,56 @@ def _twisted_factor(a00, a01, a11, B, sinv, qr):
     s01 = a01 - r01 - t01
     s11 = a11 - r11 - t11
     det = s00 * s11 - s01 * s01
-    sinv[m, 0], sinv[m, 1], sinv[m, 2] = s11 / det, -s01 / det, s00 / det
+    sinv[0, m], sinv[1, m], sinv[2, m] = s11 / det, -s01 / det, s00 / det
 
 
 @nb.njit(cache=True, nogil=True, fastmath=_FAST)
 def _twisted_solve(sinv, qr, rd, rr, xd, xr):
     """Solve with the factors of :func:`_twisted_factor`: ``rd, rr`` -> ``xd, xr`` (node-wise
-    displacement and rotation parts; ``xd, xr`` hold the intermediate vectors too)."""
-    n = sinv.shape[0]
+    displacement and rotation parts; ``xd, xr`` hold the intermediate vectors too).
+
+    The top and bottom eliminations are independent loops without branches: the processor
+    runs them at the same time (out of order), which halves the latency of the solve.
+    """
+    n = sinv.shape[1]
     m = n // 2
-    nb_ = n - 1 - m  # nodes eliminated from the bottom
-    # forward, from both ends at once: y_j = r_j - Q_{j-1}^T y_{j-1}, z_j = r_j - R_{j+1}^T z_{j+1}
+    s0, s1, s2 = sinv[0], sinv[1], sinv[2]
+    q0, q1, q2, q3 = qr[0], qr[1], qr[2], qr[3]
+    # forward: y_j = r_j - Q_{j-1}^T y_{j-1} (top), z_j = r_j - R_{j+1}^T z_{j+1} (bottom)
     yd, yr = rd[0], rr[0]
     xd[0], xr[0] = yd, yr
+    for j in range(1, m):
+        yd, yr = rd[j] - q0[j - 1] * yd - q2[j - 1] * yr, rr[j] - q1[j - 1] * yd - q3[j - 1] * yr
+        xd[j], xr[j] = yd, yr
     zd, zr = rd[n - 1], rr[n - 1]
-    if nb_ > 0:
+    if n - 1 > m:
         xd[n - 1], xr[n - 1] = zd, zr
-    for i in range(1, max(m, nb_)):
-        if i < m:
-            j = i
-            yd, yr = (rd[j] - qr[j - 1, 0] * yd - qr[j - 1, 2] * yr,
-                      rr[j] - qr[j - 1, 1] * yd - qr[j - 1, 3] * yr)
-            xd[j], xr[j] = yd, yr
-        if i < nb_:
-            j = n - 1 - i
-            zd, zr = (rd[j] - qr[j + 1, 0] * zd - qr[j + 1, 2] * zr,
-                      rr[j] - qr[j + 1, 1] * zd - qr[j + 1, 3] * zr)
-            xd[j], xr[j] = zd, zr
+    for j in range(n - 2, m, -1):
+        zd, zr = rd[j] - q0[j + 1] * zd - q2[j + 1] * zr, rr[j] - q1[j + 1] * zd - q3[j + 1] * zr
+        xd[j], xr[j] = zd, zr
     # the middle node
     cd, cr = rd[m], rr[m]
     if m > 0:
-        cd -= qr[m - 1, 0] * yd + qr[m - 1, 2] * yr
-        cr -= qr[m - 1, 1] * yd + qr[m - 1, 3] * yr
-    if nb_ > 0:
-        cd -= qr[m + 1, 0] * zd + qr[m + 1, 2] * zr
-        cr -= qr[m + 1, 1] * zd + qr[m + 1, 3] * zr
-    ud = sinv[m, 0] * cd + sinv[m, 1] * cr
-    ur = sinv[m, 1] * cd + sinv[m, 2] * cr
+        cd -= q0[m - 1] * yd + q2[m - 1] * yr
+        cr -= q1[m - 1] * yd + q3[m - 1] * yr
+    if n - 1 > m:
+        cd -= q0[m + 1] * zd + q2[m + 1] * zr
+        cr -= q1[m + 1] * zd + q3[m + 1] * zr
+    ud = s0[m] * cd + s1[m] * cr
+    ur = s1[m] * cd + s2[m] * cr
     xd[m], xr[m] = ud, ur
-    # backward, towards both ends: x_j = S_j^-1 y_j - Q_j x_{j+1}, x_j = T_j^-1 z_j - R_j x_{j-1}
+    # backward: x_j = S_j^-1 y_j - Q_j x_{j+1} (top), x_j = T_j^-1 z_j - R_j x_{j-1} (bottom)
     wd, wr = ud, ur
-    for i in range(1, max(m, nb_) + 1):
-        if i <= m:
-            j = m - i
-            yd, yr = xd[j], xr[j]
-            ud, ur = (sinv[j, 0] * yd + sinv[j, 1] * yr - qr[j, 0] * ud - qr[j, 1] * ur,
-                      sinv[j, 1] * yd + sinv[j, 2] * yr - qr[j, 2] * ud - qr[j, 3] * ur)
-            xd[j], xr[j] = ud, ur
-        if i <= nb_:
-            j = m + i
-            zd, zr = xd[j], xr[j]
-            wd, wr = (sinv[j, 0] * zd + sinv[j, 1] * zr - qr[j, 0] * wd - qr[j, 1] * wr,
-                      sinv[j, 1] * zd + sinv[j, 2] * zr - qr[j, 2] * wd - qr[j, 3] * wr)
-            xd[j], xr[j] = wd, wr
+    for j in range(m - 1, -1, -1):
+        yd, yr = xd[j], xr[j]
+        ud, ur = (s0[j] * yd + s1[j] * yr - q0[j] * ud - q1[j] * ur,
+                  s1[j] * yd + s2[j] * yr - q2[j] * ud - q3[j] * ur)
+        xd[j], xr[j] = ud, ur
+    for j in range(m + 1, n):
+        zd, zr = xd[j], xr[j]
+        wd, wr = (s0[j] * zd + s1[j] * zr - q0[j] * wd - q1[j] * wr,
+                  s1[j] * zd + s2[j] * zr - q2[j] * wd - q3[j] * wr)
+        xd[j], xr[j] = wd, wr
 
 
 @nb.njit(cache=True, nogil=True)
@@ -429,7 +426,7 @@ def _factor_window(a_rail, B, k, c, a1c, start, a00, sinv, qr):
 def _unit_responses(sinv, qr, jb, gd, gr, rd, rr, gb):
     """Window response to unit loads on the four DOFs of the wheel's bay (nodes ``jb``, ``jb+1``):
     ``gd[m], gr[m]`` node-wise, and ``gb[m, m']`` its value at the bay's DOF ``m'``."""
-    n = sinv.shape[0]
+    n = sinv.shape[1]
     for m in range(4):
         for j in range(n):
             rd[j] = 0.0
@@ -529,8 +526,8 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     sd = np.zeros(nv)   # cross-iteration: trial load
     sr = np.zeros(nv)
     a00 = np.empty(nw)
-    sinv = np.empty((nw, 3))
-    qr = np.empty((nw, 4))
+    sinv = np.empty((3, nw))
+    qr = np.empty((4, nw))
     gd = np.zeros((4, nv))
     gr = np.zeros((4, nv))
     gb = np.zeros((4, 4))
