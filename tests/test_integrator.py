@@ -264,6 +264,31 @@ def test_window_vs_whole_track(track, window):
         assert np.max(np.abs(a.peak_sleeper_force / b.peak_sleeper_force - 1)) < 1e-4
 
 
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 7, 18, 25])
+def test_twisted_solve_against_dense(n):
+    # the kernel's block-tridiagonal factorisation against numpy's dense solve of the same matrix
+    from railvti.integrator import _twisted_factor, _twisted_solve
+    rng = np.random.default_rng(n)
+    a01, a11 = 0.3, 2.0
+    a00 = 4.0 + rng.uniform(0, 1, n)
+    B = rng.normal(0, 0.4, (2, 2))
+    A = np.zeros((2 * n, 2 * n))
+    for j in range(n):
+        A[2 * j:2 * j + 2, 2 * j:2 * j + 2] = [[a00[j], a01], [a01, a11]]
+        if j + 1 < n:
+            A[2 * j:2 * j + 2, 2 * j + 2:2 * j + 4] = B
+            A[2 * j + 2:2 * j + 4, 2 * j:2 * j + 2] = B.T
+    assert np.all(np.linalg.eigvalsh(A) > 0)
+    sinv, qr = np.empty((3, n)), np.empty((4, n))
+    _twisted_factor(a00, a01, a11, B, sinv, qr)
+    r = rng.normal(size=2 * n)
+    xd, xr = np.empty(n), np.empty(n)
+    _twisted_solve(sinv, qr, r[0::2].copy(), r[1::2].copy(), xd, xr)
+    x = np.linalg.solve(A, r)
+    np.testing.assert_allclose(xd, x[0::2], rtol=1e-12, atol=1e-12 * np.abs(x).max())
+    np.testing.assert_allclose(xr, x[1::2], rtol=1e-12, atol=1e-12 * np.abs(x).max())
+
+
 @pytest.mark.parametrize("window", [10, None])
 def test_result_independent_of_section_length(window):
     # (with window="auto" the window follows the stiffness distribution of the whole section, so

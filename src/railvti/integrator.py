@@ -15,15 +15,22 @@ Moving window. Far from the wheel the rail stays at its static unloaded state ``
 and heights). The integrator solves only for the wheel-induced perturbation ``u = a - a0``, which
 satisfies ``M u'' + C u' + K u = P N(x)`` and decays like ``exp(-beta |x - x_w|)`` away from the
 wheel; it is computed on a window of ``window`` sleepers behind and ahead of the wheel's bay
-(the principal block of the whole track's matrices), with ``u = 0`` outside. The window moves with the wheel, so the cost of a step does not
-depend on the track length and a pass costs O(track length). ``window=None`` solves the whole
-padded track at every step (the reference for the window's truncation error).
+(the principal block of the whole track's matrices), with ``u = 0`` outside. The window moves
+with the wheel, so the cost of a step does not depend on the track length and a pass costs
+O(track length). ``window=None`` solves the whole padded track at every step with the same
+solver (O(track length) per step): the reference for the window's truncation error.
 
-Cost (benchmarks/bench_pass.py, 2 shared vCPUs): 320-420 ns per step, i.e. 0.12-0.16 s per km at
-dt = 1e-4 s and 100 km/h. About 190 ns of a step do not depend on the window (vehicle, contact
-solve, bookkeeping); the rest is the dense window product, which grows with the square of the
-window (8-10 sleepers either side by default). A smaller window with the same accuracy would
-need a better edge condition than ``u = 0`` (e.g. the statically condensed track beyond it).
+The step. Within the window the rail is block tridiagonal (2x2 blocks per node: deflection and
+rotation). Each step forms the Newmark effective load with a three-node stencil, solves the
+window's effective matrix with a twisted block factorisation (eliminated from both ends at once,
+so the two dependent chains of the substitution run side by side), solves the contact exactly
+from the precomputed response to a unit load at the wheel, and updates the state. The
+factorisation and the unit responses change only when the window moves on by a node. No step
+allocates memory.
+
+Cost (benchmarks/bench_pass.py, 2 shared vCPUs, numba 0.68): 180-230 ns per step, i.e. 0.07-0.09
+s per km at dt = 1e-4 s and 100 km/h, the higher figure for soft (USP) track, whose window is
+wider. About 130 ns of a step do not depend on the window (vehicle, contact, loop overheads).
 """
 from __future__ import annotations
 
@@ -165,8 +172,8 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
         Exact condensed contact solve (default, faster) or the paper's cross-iteration.
     window : int, None or "auto"
         Sleepers kept either side of the wheel (see module notes); ``"auto"`` uses
-        :func:`default_window`. ``None`` integrates the whole padded track every step with a
-        dense inverse (O(n^2) per step): a reference for short tracks only.
+        :func:`default_window`. ``None`` integrates the whole padded track every step (a cost
+        per step proportional to the track length): a reference for short tracks.
     lead_in, lead_out : float
         Track before the first and after the last sleeper that the wheel travels [m]. The track
         is padded by repeating the end sleepers over these lengths plus the window. The vehicle
@@ -449,17 +456,18 @@ def _newmark_update(t, u, v, a, Y, Z, n, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, ga
     """Newmark update of one DOF family of the window (displacements ``t`` new, ``u`` old), and
     its parts of the next step's effective load: ``Y = y1 + p y2`` (times M) and ``Z = y2``
     (times ``q Kr`` and the dampers), with ``y1 = a0 u + a2 v + a3 a``, ``y2 = a1 u + a4 v + a5 a``.
-    A loop of its own over few arrays, so that it vectorises."""
+    Two loops, each writing few arrays, so that both vectorise (the compiler gives up on a loop
+    whose arrays would need too many run-time overlap checks)."""
     for j in range(n):
         i = j + 1
         un = t[j]
         an = a0c * (un - u[i]) - a2c * v[i] - a3c * a[i]
-        vn = v[i] + dt * ((1.0 - gamma) * a[i] + gamma * an)
-        u[i] = un
-        v[i] = vn
+        v[i] = v[i] + dt * ((1.0 - gamma) * a[i] + gamma * an)
         a[i] = an
-        y2 = a1c * un + a4c * vn + a5c * an
-        Y[i] = (a0c * un + a2c * vn) + (a3c * an + p * y2)
+        u[i] = un
+    for i in range(1, n + 1):
+        y2 = a1c * u[i] + a4c * v[i] + a5c * a[i]
+        Y[i] = (a0c * u[i] + a2c * v[i]) + (a3c * a[i] + p * y2)
         Z[i] = y2
 
 
