@@ -16,6 +16,7 @@ nav:
   - Theory: theory.md
   - Validation: validation.md
   - Levelling investigation: levelling.md
+  - Benchmarks: benchmarks.md
   - API reference: api.md
 
 theme:

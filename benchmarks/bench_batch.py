@@ -63,8 +63,10 @@ def run_once(tasks, n_workers, dt_label=""):
     try:
         t1 = time.perf_counter()
         load0 = os.getloadavg()[0]
+        c1 = time.process_time()
         files = run_tasks(tasks, store, scheduler=client)
         t_run = time.perf_counter() - t1
+        client_cpu = time.process_time() - c1  # client and (LocalCluster) scheduler threads
         load1 = os.getloadavg()[0]
         entries = read_index(store)["tasks"].values()
         cpu = sum(e.get("cpu_s", 0.0) for e in entries)
@@ -77,6 +79,7 @@ def run_once(tasks, n_workers, dt_label=""):
         cluster.close()
         shutil.rmtree(store, ignore_errors=True)
     return dict(workers=n_workers, startup_s=t_start, run_s=t_run, stitch_s=t_stitch, task_cpu_s=cpu,
+                client_cpu_s=client_cpu,
                 task_wall_s=busy, load=(load0, load1),
                 sigma_end_mm=float(line.sigma[-1]) * 1e3 if "day" in line.dims else float(line.sigma) * 1e3)
 
@@ -114,10 +117,12 @@ def main(argv=None):
                          sigma_end_mm=reps[0]["sigma_end_mm"],
                          task_cpu_s=float(np.median([r["task_cpu_s"] for r in reps])),
                          task_wall_s=float(np.median([r["task_wall_s"] for r in reps])),
+                         client_cpu_s=float(np.median([r["client_cpu_s"] for r in reps])),
                          load=[r["load"] for r in reps]))
         print(f"  {w} worker(s): run {run:.1f} s (runs {', '.join(f'{x:.1f}' for x in rows[-1]['runs'])}), "
               f"cluster start {rows[-1]['startup_s']:.1f} s, stitch {rows[-1]['stitch_s']:.1f} s, "
               f"task CPU {rows[-1]['task_cpu_s']:.0f} s, task wall {rows[-1]['task_wall_s']:.0f} s, "
+              f"client+scheduler CPU {rows[-1]['client_cpu_s']:.1f} s, "
               f"load average before/after {rows[-1]['load']}", flush=True)
     ref = next((r for r in rows if r["workers"] == 1), rows[0])
     base = ref["run_s"]

@@ -57,12 +57,20 @@ def run_pass(track):
     return rv.simulate_pass(track, rv.Vehicle.locomotive(), speed=SPEED, dt=DT)
 
 
-def warm_up():
+def warm_up(seconds: float = 3.0):
+    """Compile (or load) the kernels, then keep passing for ``seconds``: on the shared virtual
+    machine the first second or two of sustained load run up to 1.5x slower (the vCPU's clock
+    and caches settle), which would otherwise fall on the first cases of the table."""
     t = time.perf_counter()
     tr = make_track(0.1, "random")
     run_pass(tr)
     rv.static_deflection(tr)
-    return time.perf_counter() - t
+    compile_time = time.perf_counter() - t
+    busy = make_track(0.5, "random")
+    t = time.perf_counter()
+    while time.perf_counter() - t < seconds:
+        run_pass(busy)
+    return compile_time
 
 
 def time_case(length_km, kind, repeats):

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
+import dask
 import xarray as xr
 
 log = logging.getLogger(__name__)
@@ -162,7 +163,11 @@ def _write_result(store: Path, name: str, ds: xr.Dataset, digest: str | None) ->
     ds.attrs["railvti_task"] = name
     ds.attrs["railvti_task_digest"] = digest or ""
     try:
-        ds.to_netcdf(tmp)
+        # With a distributed client active, xarray guards every variable written with a lock
+        # held on the scheduler: a round trip per variable, most of the client's CPU per task.
+        # This file is written by this process alone, so a local lock is enough.
+        with dask.config.set(scheduler="synchronous"):
+            ds.to_netcdf(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, final)
