@@ -298,21 +298,6 @@ def test_selected_inverse_vs_numpy_inv(B):
         np.testing.assert_allclose(Z[d, j], Ainv[j + d, j], rtol=0, atol=1e-12 * np.abs(Ainv).max())
 
 
-def test_ldl_solve_and_matvec():
-    rng = np.random.default_rng(4)
-    n = 25
-    A = random_spd_band(n, 3, rng)
-    ab = dense_to_band(A, 3)
-    Lf, D = banded.ldl_factor(ab)
-    rhs = rng.standard_normal(n)
-    x = rhs.copy()
-    banded.ldl_solve_inplace(Lf, D, x)
-    np.testing.assert_allclose(x, np.linalg.solve(A, rhs), rtol=1e-12, atol=1e-14)
-    out = np.empty(n)
-    banded.band_matvec(ab, x, out)
-    np.testing.assert_allclose(out, rhs, rtol=1e-11, atol=1e-13)
-
-
 def test_ldl_factor_rejects_indefinite_matrix():
     A = random_spd_band(10, 3, np.random.default_rng(5))
     A[4, 4] = -1.0

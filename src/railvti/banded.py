@@ -4,10 +4,11 @@ The track matrices are symmetric with half-bandwidth 3 (two DOFs per node, an el
 two neighbouring nodes). They are stored in LAPACK's *lower* band form, ``ab[d, j] = A[j + d, j]``
 for ``d = 0 .. b``, which is also what :func:`scipy.linalg.solveh_banded` takes with ``lower=True``.
 
-scipy already solves banded systems; these kernels exist for the two things it does not offer:
-an LDL^T factorisation that a numba time loop can reuse step after step without Python overhead,
-and the *selected inverse* (entries of ``A^{-1}`` inside a band) in O(n b B), which gives the static
-deflection under a load at every sleeper and the exact Jacobian of the stiffness initialisation.
+scipy already solves banded systems; these kernels exist for what it does not offer: the
+*selected inverse* (entries of ``A^{-1}`` inside a band) in O(n b B) from an LDL^T factorisation,
+which gives the static deflection under a load at every sleeper and the exact Jacobian of the
+stiffness initialisation. (The time loop has its own block-tridiagonal solver in
+:mod:`railvti.integrator`.)
 """
 from __future__ import annotations
 
@@ -46,25 +47,6 @@ def ldl_factor(ab):
 
 
 @nb.njit(**_JIT)
-def ldl_solve_inplace(L, D, x):
-    """Solve ``A x = rhs`` in place given the LDL^T factors (x holds rhs on entry)."""
-    b = L.shape[0] - 1
-    n = x.shape[0]
-    for i in range(n):
-        s = x[i]
-        for d in range(1, min(b, i) + 1):
-            s -= L[d, i - d] * x[i - d]
-        x[i] = s
-    for i in range(n):
-        x[i] /= D[i]
-    for i in range(n - 1, -1, -1):
-        s = x[i]
-        for d in range(1, min(b, n - 1 - i) + 1):
-            s -= L[d, i] * x[i + d]
-        x[i] = s
-
-
-@nb.njit(**_JIT)
 def selected_inverse(L, D, B):
     """Entries of ``A^{-1}`` within half-bandwidth ``B >= b`` (Takahashi recurrence).
 
@@ -93,17 +75,3 @@ def selected_inverse(L, D, B):
             s -= L[k - i, i] * Z[k - i, i]
         Z[0, i] = s
     return Z
-
-
-@nb.njit(**_JIT)
-def band_matvec(ab, x, out):
-    """``out = A x`` for a symmetric matrix in lower band form."""
-    b = ab.shape[0] - 1
-    n = x.shape[0]
-    for i in range(n):
-        out[i] = ab[0, i] * x[i]
-    for d in range(1, b + 1):
-        for j in range(n - d):
-            a = ab[d, j]
-            out[j + d] += a * x[j]
-            out[j] += a * x[j + d]

@@ -40,12 +40,10 @@ import numba as nb
 import numpy as np
 from scipy.linalg import solveh_banded
 
-from . import banded
 from ._validate import check_positive
 from .contact import hertz_coefficient, solve_condensed
-from .track import (BANDWIDTH, G, Track, assemble, assemble_rail_band, element_mass,
-                    element_stiffness, hermite, padded, padding_nodes, unloaded_state,
-                    winkler_parameters)
+from .track import (Track, assemble_rail_band, element_mass, element_stiffness, hermite,
+                    padded, padding_nodes, unloaded_state, winkler_parameters)
 from .vehicle import Vehicle
 
 NEWMARK_BETA = 0.25
@@ -214,8 +212,7 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
     k, c, h = padded(track, n_before, n_after)
     n_nodes = k.size
     rail = track.rail
-    K, M, C = assemble(k, c, rail, l)
-    a0 = unloaded_state(k, h, rail, l, K)
+    a0 = unloaded_state(k, h, rail, l)
     static_force = k * (a0[0::2] + h)
 
     # time grid: wheel from -lead_in to the last sleeper + lead_out
