@@ -114,6 +114,21 @@ def test_measured_section_validation():
         MeasuredSection("x", [0, 0.6], [1e-3] * 2, [10, 0], np.zeros((2, 2)))
 
 
+def _assert_same_metadata(a, b, path="metadata"):
+    if isinstance(a, dict) and isinstance(b, dict):
+        assert a.keys() == b.keys(), path
+        for key in a:
+            _assert_same_metadata(a[key], b[key], f"{path}/{key}")
+    elif isinstance(a, list) and isinstance(b, list):
+        assert len(a) == len(b), path
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_same_metadata(x, y, f"{path}[{i}]")
+    elif isinstance(a, float) or isinstance(b, float):
+        assert a == pytest.approx(b, rel=1e-9, abs=1e-12), path
+    else:
+        assert a == b, path
+
+
 @pytest.mark.slow
 def test_regeneration_reproduces_files():
     """Same seed -> byte-identical CSVs (and metadata apart from library versions). ~40 s."""
@@ -121,13 +136,15 @@ def test_regeneration_reproduces_files():
     pkg = resources.files("railvti.data")
     for fname, text in texts.items():
         bundled = pkg.joinpath(fname).read_text(encoding="utf-8")
+        # Compiled kernels may round differently from build to build: on another CPU, and also
+        # when numba inlines a kernel's callees (compiled in the same process) or calls them
+        # from its cache. So: the CSVs to their 4 decimals (a last-digit flip tolerated), the
+        # metadata's full-precision statistics to 1e-9.
         if fname.endswith(".json"):
             a, b = json.loads(text), json.loads(bundled)
             a.pop("generated_with"), b.pop("generated_with")
-            assert a == b
+            _assert_same_metadata(a, b)
         else:
-            # Same numbers to the file's 4 decimals; a last-digit rounding flip is tolerated, since
-            # compiled kernels may round differently on another CPU (fastmath reassociation).
             a = np.loadtxt(io.StringIO(text), delimiter=",", skiprows=1)
             b = np.loadtxt(io.StringIO(bundled), delimiter=",", skiprows=1)
             assert text.splitlines()[0] == bundled.splitlines()[0]
