@@ -34,7 +34,7 @@ def hertz_force(indentation, G: float):
     return np.where(d > 0, (np.maximum(d, 0.0) / G) ** 1.5, 0.0)
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, inline="always")
 def solve_condensed(delta_free, compliance, G, t_guess):
     """Contact force of one coupled Newmark step, exactly.
 
