@@ -219,12 +219,10 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
     x_start = -lead_in
     x_end = track.length + lead_out
     n_steps = int(np.floor((x_end - x_start) / (speed * dt) + 1e-9))
-    steps = np.arange(n_steps + 1)
-    position = x_start + speed * dt * steps
     if roughness is None:
         rough = np.zeros(n_steps + 1)
     else:
-        rough = _evaluate_roughness(roughness, position)
+        rough = _evaluate_roughness(roughness, x_start + speed * dt * np.arange(n_steps + 1))
 
     # vehicle Newmark step as z_free = zc + Az z + Av z' + Aa z'' (free of the contact force),
     # plus P zu for the contact force P (it acts upward on the wheel)
@@ -274,10 +272,10 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
         k, c, static_force, a0, _node_blocks(rail, l, a0c, a1c), l, x_nodes0, dt, speed, x_start,
         n_steps, rough, window is not None, start0, nw, u0[0::2].copy(), u0[1::2].copy(),
         z0, zc, Az, Av, Aa, zu, Gc, P0, coupling == "cross", tol, hist_nodes)
-    P, zw, peak, hist, iters = out
+    P, zw, peak, hist, iters, position, time = out
     sec = slice(n_before, n_before + track.n_sleepers)
     return PassResult(
-        time=steps * dt, position=position, contact_force=P,
+        time=time, position=position, contact_force=P,
         peak_sleeper_force=peak[sec].copy(), static_sleeper_force=static_force[sec].copy(),
         sleeper_positions=track.positions, wheel_displacement=zw,
         sleeper_force_history=hist if history_sleepers is not None else None,
@@ -548,8 +546,12 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
     zfree = np.empty(3)
 
     P = np.empty(n_steps + 1)
+    position = np.empty(n_steps + 1)  # filled here rather than by numpy: a pass's fixed cost
+    time = np.empty(n_steps + 1)
     zw_hist = np.empty(n_steps + 1)
     P[0] = P0
+    position[0] = x_start
+    time[0] = 0.0
     zw_hist[0] = z[2]
     nh = hist_nodes.shape[0]
     hist = np.empty((n_steps + 1, nh))
@@ -698,6 +700,8 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
             z[i] = znew
 
         P[n] = Pn
+        position[n] = x
+        time[n] = dt * n
         zw_hist[n] = z[2]
         for m in range(nh):
             g = hist_nodes[m]
@@ -709,4 +713,4 @@ def _pass_kernel(k, c, static_force, a0, blocks, l, x_nodes0, dt, speed, x_start
 
     for j in range(nw):
         peak[start + j] = max(peak[start + j], pw[j])
-    return P, zw_hist, peak, hist, total_iter
+    return P, zw_hist, peak, hist, total_iter, position, time
