@@ -28,9 +28,10 @@ from the precomputed response to a unit load at the wheel, and updates the state
 factorisation and the unit responses change only when the window moves on by a node. No step
 allocates memory.
 
-Cost (benchmarks/bench_pass.py, 2 shared vCPUs, numba 0.68): 180-230 ns per step, i.e. 0.07-0.09
-s per km at dt = 1e-4 s and 100 km/h, the higher figure for soft (USP) track, whose window is
-wider. About 130 ns of a step do not depend on the window (vehicle, contact, loop overheads).
+Cost (benchmarks/bench_pass.py, docs/benchmarks.md; 2 shared vCPUs, numba 0.68): about 160 ns per
+step with the default window on track without USP, i.e. 0.06 s per km at dt = 1e-4 s and
+100 km/h; 0.075 s per km on USP track, whose window is wider. About 100 ns of a step do not
+depend on the window (vehicle, contact, the fixed cost of each loop over the window).
 """
 from __future__ import annotations
 
