@@ -136,9 +136,8 @@ def test_regeneration_reproduces_files():
     pkg = resources.files("railvti.data")
     for fname, text in texts.items():
         bundled = pkg.joinpath(fname).read_text(encoding="utf-8")
-        # Compiled kernels may round differently from build to build: on another CPU, and also
-        # when numba inlines a kernel's callees (compiled in the same process) or calls them
-        # from its cache. So: the CSVs to their 4 decimals (a last-digit flip tolerated), the
+        # Compiled kernels may round differently on another CPU (vector width, fused
+        # multiply-adds). So: the CSVs to their 4 decimals (a last-digit flip tolerated), the
         # metadata's full-precision statistics to 1e-9.
         if fname.endswith(".json"):
             a, b = json.loads(text), json.loads(bundled)
