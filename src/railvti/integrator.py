@@ -329,46 +329,40 @@ def _twisted_factor(a00, a01, a11, B, sinv, qr):
     """
     n = a00.shape[0]
     m = n // 2
-    b00, b01, b10, b11 = B[0, 0], B[0, 1], B[1, 0], B[1, 1]
-    # top: S_j = A_j - B^T S_{j-1}^{-1} B = A_j - B^T Q_{j-1}
-    r00, r01, r11 = 0.0, 0.0, 0.0  # B^T Q_{j-1} (symmetric)
-    for j in range(m):
+    # From the top: S_j = A_j - B^T S_{j-1}^{-1} B, Q_j = S_j^{-1} B. From the bottom the same
+    # with B^T for B: T_j = A_j - B T_{j+1}^{-1} B^T, R_j = T_j^{-1} B^T.
+    r00, r01, r11 = _eliminate(a00, a01, a11, B[0, 0], B[0, 1], B[1, 0], B[1, 1], 0, m, 1, sinv, qr)
+    t00, t01, t11 = _eliminate(a00, a01, a11, B[0, 0], B[1, 0], B[0, 1], B[1, 1], n - 1, m, -1, sinv, qr)
+    s00 = a00[m] - r00 - t00
+    s01 = a01 - r01 - t01
+    s11 = a11 - r11 - t11
+    det = s00 * s11 - s01 * s01
+    sinv[0, m], sinv[1, m], sinv[2, m] = s11 / det, -s01 / det, s00 / det
+
+
+@nb.njit(cache=True, nogil=True, fastmath=_FAST)
+def _eliminate(a00, a01, a11, c00, c01, c10, c11, start, stop, step, sinv, qr):
+    """One side of :func:`_twisted_factor`: eliminate nodes ``start, start + step, ...`` (up to
+    ``stop``, excluded) with coupling ``C`` to the next node, ``S_j = A_j - C^T S_prev^{-1} C``.
+    Stores ``S_j^{-1}`` and ``S_j^{-1} C``; returns ``C^T S_last^{-1} C`` (00, 01, 11), the last
+    node's contribution to the middle one."""
+    r00, r01, r11 = 0.0, 0.0, 0.0
+    for j in range(start, stop, step):
         s00 = a00[j] - r00
         s01 = a01 - r01
         s11 = a11 - r11
         det = s00 * s11 - s01 * s01
         i00, i01, i11 = s11 / det, -s01 / det, s00 / det
         sinv[0, j], sinv[1, j], sinv[2, j] = i00, i01, i11
-        q00 = i00 * b00 + i01 * b10
-        q01 = i00 * b01 + i01 * b11
-        q10 = i01 * b00 + i11 * b10
-        q11 = i01 * b01 + i11 * b11
+        q00 = i00 * c00 + i01 * c10
+        q01 = i00 * c01 + i01 * c11
+        q10 = i01 * c00 + i11 * c10
+        q11 = i01 * c01 + i11 * c11
         qr[0, j], qr[1, j], qr[2, j], qr[3, j] = q00, q01, q10, q11
-        r00 = b00 * q00 + b10 * q10
-        r01 = b00 * q01 + b10 * q11
-        r11 = b01 * q01 + b11 * q11
-    t00, t01, t11 = 0.0, 0.0, 0.0  # B R_{j+1} (symmetric)
-    for j in range(n - 1, m, -1):
-        s00 = a00[j] - t00
-        s01 = a01 - t01
-        s11 = a11 - t11
-        det = s00 * s11 - s01 * s01
-        i00, i01, i11 = s11 / det, -s01 / det, s00 / det
-        sinv[0, j], sinv[1, j], sinv[2, j] = i00, i01, i11
-        # R_j = T_j^{-1} B^T
-        q00 = i00 * b00 + i01 * b01
-        q01 = i00 * b10 + i01 * b11
-        q10 = i01 * b00 + i11 * b01
-        q11 = i01 * b10 + i11 * b11
-        qr[0, j], qr[1, j], qr[2, j], qr[3, j] = q00, q01, q10, q11
-        t00 = b00 * q00 + b01 * q10
-        t01 = b00 * q01 + b01 * q11
-        t11 = b10 * q01 + b11 * q11
-    s00 = a00[m] - r00 - t00
-    s01 = a01 - r01 - t01
-    s11 = a11 - r11 - t11
-    det = s00 * s11 - s01 * s01
-    sinv[0, m], sinv[1, m], sinv[2, m] = s11 / det, -s01 / det, s00 / det
+        r00 = c00 * q00 + c10 * q10
+        r01 = c00 * q01 + c10 * q11
+        r11 = c01 * q01 + c11 * q11
+    return r00, r01, r11
 
 
 @nb.njit(cache=True, nogil=True, fastmath=_FAST, inline="always")
