@@ -109,21 +109,18 @@ def default_window(track: Track) -> int:
     return max(6, int(np.ceil(5.0 / (beta * track.spacing))))
 
 
-def _window_matrices(n_nodes, rail, spacing):
-    """Rail stiffness and mass of a window of ``n_nodes`` nodes inside a longer track.
+def _window_rail_stiffness(n_nodes, rail, spacing):
+    """Rail stiffness (lower band form) of a window of ``n_nodes`` nodes inside a longer track.
 
-    The window's matrices are the principal submatrix of the whole track's (the nodes just
-    outside are held at ``u = 0``), so the edge nodes keep the stiffness and mass of the
-    elements that reach beyond the window.
+    The principal submatrix of the whole track's (the nodes just outside are held at
+    ``u = 0``), so the edge nodes keep the stiffness of the elements that reach beyond the
+    window. Used for the static start of a pass.
     """
     nd = 2 * n_nodes
-    out = []
-    for m in (element_stiffness(rail.EI, spacing), element_mass(rail.mass_per_length, spacing)):
-        ab = assemble_rail_band(m, n_nodes + 2)[:, 2:2 + nd].copy()
-        for d in range(1, ab.shape[0]):
-            ab[d, nd - d:] = 0.0  # couplings to the DOFs beyond the window
-        out.append(ab)
-    return out[0], out[1]
+    ab = assemble_rail_band(element_stiffness(rail.EI, spacing), n_nodes + 2)[:, 2:2 + nd].copy()
+    for d in range(1, ab.shape[0]):
+        ab[d, nd - d:] = 0.0  # couplings to the DOFs beyond the window
+    return ab
 
 
 def _node_blocks(rail, spacing, a0c, a1c):
@@ -247,11 +244,10 @@ def simulate_pass(track: Track, vehicle: Vehicle, speed: float, dt: float = 1e-4
         start0, nw = 0, n_nodes
     else:
         start0, nw = e0 - window, 2 * window + 2
-    Kr_w, _ = _window_matrices(nw, rail, l)
 
     # initial static equilibrium with the wheel at x_start (window clamped outside)
     xi0 = (x_start - x_nodes0) / l - e0
-    Kst = Kr_w.copy()
+    Kst = _window_rail_stiffness(nw, rail, l)
     Kst[0, 0::2] += k[start0:start0 + nw]
     f = np.zeros(2 * nw)
     loc = 2 * (e0 - start0)
