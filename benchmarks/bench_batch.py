@@ -127,12 +127,12 @@ def main(argv=None):
     ref = next((r for r in rows if r["workers"] == 1), rows[0])
     base = ref["run_s"]
     print("\n| workers | run [s] | sections/s | speed-up | t / t(1 worker) | task CPU [s] | task CPU / task wall | "
-          "CPU-bound estimate total CPU / workers [s] |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+          "client CPU [s] | CPU-bound estimate total CPU / workers [s] |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         print(f"| {r['workers']} | {r['run_s']:.1f} | {len(tasks) / r['run_s']:.2f} | {base / r['run_s']:.2f} | "
               f"{r['run_s'] / base:.3f} | {r['task_cpu_s']:.0f} | {r['task_cpu_s'] / r['task_wall_s']:.2f} | "
-              f"{r['task_cpu_s'] / r['workers']:.0f} |")
+              f"{r['client_cpu_s']:.1f} | {r['task_cpu_s'] / r['workers']:.0f} |")
     print("\n(task CPU / task wall < 1: the workers got less than a full core each, i.e. the machine "
           "was shared; the last column is the run time the same work would take on dedicated cores)")
     print(f"\nsigma on the last day (line): {rows[0]['sigma_end_mm']:.3f} mm (same for every worker count: "
