@@ -26,8 +26,11 @@ One step, solved exactly (all within a window's factorisation, see :mod:`railvti
    strictly convex function; one wheel is the scalar cubic of
    :func:`railvti.contact.solve_condensed`, several are solved by exact coordinate descent
    (Gauss-Seidel with that scalar solve per wheel, :func:`_contact_gauss_seidel`), which
-   converges for such problems and, started from the extrapolated forces, takes two sweeps
-   because the coupling within one time step is weak;
+   converges for such problems. Because the coupling within one time step is weak (the rail's
+   and the wheels' inertia dominate a step's compliance), Jacobi sweeps converge too and are
+   tried first: the wheels' scalar solves are then independent, and started from the
+   extrapolated forces one sweep is the rule. Couplings below the rounding of a wheel's own
+   compliance (between bogies) are not formed (:func:`_pair_blocks`);
 4. tensionless supports: the support law makes each step nonlinear in the rail too. Every
    support node is in one of three states -- *free* (no force), *in contact* (``k delta + c
    delta'``) or *resting* (``delta = 0`` exactly, force between 0 and the damper's jump
@@ -71,6 +74,8 @@ MAX_ACTIVE_SET = 60
 MAX_RESTING = 8
 #: Gauss-Seidel sweeps allowed for the contact forces of several wheels
 MAX_SWEEPS = 200
+#: Jacobi sweeps for them before Gauss-Seidel takes over (see general_kernel)
+JACOBI_SWEEPS = 8
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -204,6 +209,47 @@ def _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn):
         if change <= 1e-11 * scale:
             return sweep
     raise RuntimeError("contact forces of several wheels: no convergence; reduce dt")
+
+
+@nb.njit(cache=True, nogil=True)
+def _pair_blocks(gd, gr, jbr, awin, nbc, nbi, l, Hc, Hon):
+    """``Hc[a, i, r, mm]``: the rail's DOF ``r`` of wheel ``a``'s bay (deflection and rotation of
+    its two nodes) under a unit load on DOF ``mm`` of the bay of wheel ``nbi[a, i]`` of the same
+    window, read off the unit responses. The contact compliance of a step is then a 4 x 4
+    contraction with the shape functions.
+
+    ``Hon[a, i]`` is false where that coupling cannot reach the rounding of wheel ``a``'s own
+    compliance: within one time step the rail's inertia confines a load's response to a few
+    sleepers (it decays like ``exp(-x (a0 m / 4 EI)^(1/4))``, about ``exp(-5.5 x / m)`` at
+    dt = 1e-4), so between bogies it is below 1e-20. A coupling is dropped when even its
+    largest term, times the largest shape-function sum ``(2 + l)^2``, is below 1e-17 of the
+    wheel's smaller nodal self-compliance (which the wheel's compliance cannot undercut by
+    more than a few per cent within a bay): its share of the free indentation is then below
+    1e-17 of the wheel's own term, under the rounding of the sum it enters. The coupling
+    through resting supports (tensionless) goes with it: it is a product of two such decaying
+    responses, each no longer than the direct one."""
+    for a in range(jbr.shape[0]):
+        jb = jbr[a]
+        for i in range(nbc[a]):
+            m2 = nbi[a, i]
+            if awin[m2] != awin[a]:
+                Hon[a, i] = False
+                continue
+            for mm in range(4):
+                Hc[a, i, 0, mm] = gd[m2, mm, jb]
+                Hc[a, i, 1, mm] = gr[m2, mm, jb]
+                Hc[a, i, 2, mm] = gd[m2, mm, jb + 1]
+                Hc[a, i, 3, mm] = gr[m2, mm, jb + 1]
+        self_c = min(gd[a, 0, jb], gd[a, 2, jb + 1])
+        for i in range(nbc[a]):
+            m2 = nbi[a, i]
+            if awin[m2] != awin[a]:
+                continue
+            big = 0.0
+            for r in range(4):
+                for mm in range(4):
+                    big = max(big, abs(Hc[a, i, r, mm]))
+            Hon[a, i] = m2 == a or big * (2.0 + l) ** 2 > 1e-17 * self_c
 
 
 @nb.njit(cache=True, nogil=True)
@@ -384,6 +430,10 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
     tn = np.empty(nax)
     tp1 = np.empty(nax)
     tp2 = np.empty(nax)
+    tj = np.empty(nax)
+    Pj = np.empty(nax)
+    dfn = np.empty(nax)
+    caa = np.empty(nax)
     for a in range(nax):
         P[0, a] = P0[a]
         zw[0, a] = z[blk[a], wdof[a]]
@@ -423,6 +473,11 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                 cv[a, nbc[a]] = -zu[blk[a], wdof[a], loc[m2]] if blk[m2] == blk[a] else 0.0
                 nbc[a] += 1
     Cn = np.zeros((nax, nax))
+    # Hc[a, i, :, mm]: the rail at wheel a's bay DOFs under a unit load on DOF mm of the bay of
+    # its i-th coupled wheel; refreshed when a bay or a factorisation changes, not every step
+    Hc = np.zeros((nax, nax, 4, 4))
+    Hon = np.zeros((nax, nax), np.bool_)
+    stale = True
 
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
@@ -493,6 +548,10 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                         _unit_load_response(sinv[w], qrf[w], nw, jb + mm // 2, mm % 2,
                                             gd[a, mm], gr[a, mm], tmpd, tmpr)
                     jbr[a] = jb
+                    stale = True
+        if stale:
+            _pair_blocks(gd, gr, jbr, awin, nbc, nbi, l, Hc, Hon)
+            stale = False
         # --- effective loads, vehicle free response, unloaded rail under each wheel
         for w in range(nwin):
             _window_load(Mg, Mc, Kg, Kc, q, Yd[w], Yr[w], Zd[w], Zr[w], cs[w], es[w], rd[w], rr[w], wv[w])
@@ -554,12 +613,12 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                 for i in range(nbc[a]):
                     m2 = nbi[a, i]
                     cc = cv[a, i]
-                    if awin[m2] == w:
+                    if Hon[a, i]:
                         # the rail under wheel a under a unit force at wheel m2
                         rs = 0.0
                         for mm in range(4):
-                            rs += Nf[m2, mm] * ((N0 * gd[m2, mm, jb] + N1 * gr[m2, mm, jb])
-                                                + (N2 * gd[m2, mm, jb + 1] + N3 * gr[m2, mm, jb + 1]))
+                            rs += Nf[m2, mm] * ((N0 * Hc[a, i, 0, mm] + N1 * Hc[a, i, 1, mm])
+                                                + (N2 * Hc[a, i, 2, mm] + N3 * Hc[a, i, 3, mm]))
                         for r in range(nrest[w]):
                             rs -= lam1[w, r, m2] * _unit_at(gd, Nf, a, rnode[w, r])
                         cc += rs
@@ -568,7 +627,55 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                 Pn[0], tn[0] = solve_condensed(dfree[0], Cn[0, 0], Gc[0], tguess[0])
                 n_sweeps += 1
             else:
-                n_sweeps += _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn)
+                # Jacobi sweeps: every wheel's exact scalar solve with the others' forces of the
+                # previous sweep (the extrapolated ones in the first), so that the wheels'
+                # solves (short chains of dependent divisions) run side by side where
+                # Gauss-Seidel chains them. After a sweep, the change the new forces make to
+                # each wheel's net free indentation is summed without another solve; the sweeps
+                # end once it is below 1e-11 of the largest free indentation (the forces then
+                # change by less than about 1.5e-11 of themselves). Within a step the wheels
+                # hardly couple (see _pair_blocks), so one sweep is the rule. Jacobi is not
+                # guaranteed to converge for strong coupling; Gauss-Seidel is, and finishes
+                # what JACOBI_SWEEPS sweeps did not. Written out here rather than called: a
+                # call that passes arrays costs their atomic reference counts every step.
+                dscale = 0.0
+                for a in range(nax):
+                    t = tguess[a]
+                    Pn[a] = t * t * t if t > 0.0 else 0.0
+                    tn[a] = t
+                    dscale = max(dscale, abs(dfree[a]))
+                done = False
+                for sweep in range(1, JACOBI_SWEEPS + 1):
+                    for a in range(nax):
+                        df = dfree[a]
+                        for i in range(nbc[a]):
+                            m2 = nbi[a, i]
+                            if m2 == a:
+                                caa[a] = Cn[a, i]
+                            else:
+                                df -= Cn[a, i] * Pn[m2]
+                        dfn[a] = df
+                    for a in range(nax):
+                        Pj[a], tj[a] = solve_condensed(dfn[a], caa[a], Gc[a], tn[a])
+                    done = True
+                    for a in range(nax):
+                        r = 0.0
+                        for i in range(nbc[a]):
+                            m2 = nbi[a, i]
+                            if m2 != a:
+                                r += Cn[a, i] * (Pj[m2] - Pn[m2])
+                        if abs(r) > 1e-11 * dscale:
+                            done = False
+                    for a in range(nax):
+                        Pn[a] = Pj[a]
+                        tn[a] = tj[a]
+                    n_sweeps += 1
+                    if done:
+                        break
+                if not done:
+                    for a in range(nax):
+                        tguess[a] = tn[a]
+                    n_sweeps += _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn)
             # displacements of every window: free response plus the wheels' (and the resting
             # supports') unit responses
             for w in range(nwin):
@@ -680,6 +787,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                             _unit_load_response(sinv[w], qrf[w], nw, jb + mm // 2, mm % 2,
                                                 gd[a, mm], gr[a, mm], tmpd, tmpr)
                         jbr[a] = jb
+                    _pair_blocks(gd, gr, jbr, awin, nbc, nbi, l, Hc, Hon)
                 if hi >= 0 or rest_changed:
                     _window_load(Mg, Mc, Kg, Kc, q, Yd[w], Yr[w], Zd[w], Zr[w], cs[w], es[w], rd[w], rr[w], wv[w])
             if not changed:
