@@ -375,6 +375,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
     rhs = np.zeros(MAX_RESTING)
     # per axle: bay, shape functions, unit responses of its bay, peaks
     ebay = np.zeros(nax, np.int64)
+    sax = np.zeros(nax)             # position in bays
     jbr = np.full(nax, -1, np.int64)
     Nf = np.zeros((nax, 4))
     gd = np.zeros((nax, 4, vmax))
@@ -530,6 +531,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
         # --- axles: bay, shape functions, unit responses of the bay
         for a in range(nax):
             sa = (x - offset[a] - x_nodes0) * inv_l
+            sax[a] = sa
             e = int(sa + 1e-12)
             xi = sa - e
             xi2 = xi * xi
@@ -826,7 +828,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
             cut[0] = 0
             for i in range(1, na):
                 ab = a_first + na - i  # the axle behind the midpoint
-                mid = 0.5 * ((x - offset[ab] - x_nodes0) / l + (x - offset[ab - 1] - x_nodes0) / l) - start[w]
+                mid = 0.5 * (sax[ab] + sax[ab - 1]) - start[w]
                 cut[i] = min(max(int(np.floor(mid)) + 1, 0), wn[w])
             cut[na] = wn[w]
             for i in range(na):
