@@ -151,3 +151,18 @@ def test_car_bad_inputs():
         rv.simulate_pass(rv.Track(stiffness=np.full(30, 5e7)), CAR, V100, lead_in=10.0)
     with pytest.raises(ValueError, match="gaps"):
         rv.Train([rv.Car(**base)] * 2, gaps=[1.0, 2.0])
+
+
+@pytest.mark.slow
+def test_strongly_coupled_contact_is_finished_by_gauss_seidel():
+    """A long time step makes the wheels of a short bogie couple strongly within a step (the
+    rail's inertia no longer confines a load's response), so that the Jacobi sweeps hand some
+    steps over to Gauss-Seidel; the slow pass still matches the static superposition."""
+    from dataclasses import replace
+    car = replace(CAR, wheelbase=1.2)
+    track = rv.Track(stiffness=np.full(60, 21.4e6))
+    res = rv.simulate_pass(track, car, 5 / 3.6, 1e-2)
+    assert res.info["gauss_seidel_steps"] > 0
+    env = _static_envelope(track, np.asarray(res.axle_offsets), res.axle_loads)
+    inner = slice(3, -3)
+    assert np.max(np.abs(res.axle_peak_sleeper_force[:, inner] / env[:, inner] - 1)) < 1e-3

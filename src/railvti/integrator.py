@@ -91,7 +91,9 @@ class PassResult:
         Static wheel load of each axle [N] (on this rail).
     info : dict
         Settings and solver statistics (window, padding, coupling, iterations; for the general
-        kernel also the active-set rounds of tensionless supports).
+        kernel also the active-set rounds of tensionless supports and ``gauss_seidel_steps``,
+        the steps whose contact forces of several wheels the Jacobi sweeps left to
+        Gauss-Seidel).
     """
 
     time: np.ndarray
@@ -631,7 +633,7 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
                   n_steps=n_steps, iterations=int(stats[3]), lead_in=lead_in, lead_out=lead_out,
                   newmark=(b_, gm), kernel="general", supports=track.supports, windows=nwin,
                   active_set_rounds=int(stats[0]), max_rounds_per_step=int(stats[1]),
-                  resting_events=int(stats[2])))
+                  resting_events=int(stats[2]), gauss_seidel_steps=int(stats[4])))
 
 
 def _evaluate_roughness(roughness, position):

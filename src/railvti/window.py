@@ -299,7 +299,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
     Returns ``(P, zw, peak_axle, hist, stats, position, time)``: contact force and wheel
     displacement per step and axle, the peak support force per axle and padded node, the force
     histories of ``hist_nodes``, and solver statistics ``(active-set rounds, largest rounds in
-    a step, resting events, contact sweeps)``.
+    a step, resting events, contact sweeps, contact solves finished by Gauss-Seidel)``.
     """
     k, c, s, d, a0 = track
     Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
@@ -451,6 +451,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
     max_rounds = 0
     n_rest_events = 0
     n_sweeps = 0
+    n_gs = 0
 
     for m in range(nh):
         hist[0, m] = s[hist_nodes[m]]
@@ -678,6 +679,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                     for a in range(nax):
                         tguess[a] = tn[a]
                     n_sweeps += _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn)
+                    n_gs += 1
             # displacements of every window: free response plus the wheels' (and the resting
             # supports') unit responses
             for w in range(nwin):
@@ -863,5 +865,5 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
             for j in range(wn[w]):
                 g = start[w] + j
                 peak_ax[a, g] = max(peak_ax[a, g], pwa[a, j])
-    stats = np.array([n_rounds, max_rounds, n_rest_events, n_sweeps], np.int64)
+    stats = np.array([n_rounds, max_rounds, n_rest_events, n_sweeps, n_gs], np.int64)
     return P, zw, peak_ax, hist, stats, position, time
