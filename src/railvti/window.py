@@ -582,11 +582,13 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
             # free responses and the constraints of resting supports
             for w in range(nwin):
                 nw = wn[w]
-                sv = sinv[w]
-                qv = qrf[w]
-                twisted_solve(sv, qv, rd[w], rr[w], fd[w], fr[w], nw)
+                # views made here, not shared with the branch below: a view that a call in a
+                # branch keeps alive costs two atomic reference counts every step
+                twisted_solve(sinv[w], qrf[w], rd[w], rr[w], fd[w], fr[w], nw)
                 mr = nrest[w]
                 if mr > 0:
+                    sv = sinv[w]
+                    qv = qrf[w]
                     # u_t = -d_t at each resting node t, with its support force lam_t as the
                     # multiplier: G lam = f_T + d_T + sum_m P_m gP_m(T), lam = lam0 + sum_m P_m lam1_m
                     for r in range(mr):
