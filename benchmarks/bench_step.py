@@ -32,12 +32,12 @@ from __future__ import annotations
 
 import json
 import platform
-import time
 
 import numba as nb
 import numpy as np
 
 import railvti as rv
+from bench_models import cpu  # the suite's timing: CPU seconds, best of repeats
 from railvti.banded import FAST, twisted_factor, twisted_solve
 from railvti.contact import hertz_coefficient, solve_condensed
 from railvti.integrator import default_window, node_blocks
@@ -45,16 +45,6 @@ from railvti.integrator import default_window, node_blocks
 SPEED = 100 / 3.6
 DT = 1e-4
 REPEATS = 5
-
-
-def cpu(f, repeats=REPEATS):
-    f()
-    best = np.inf
-    for _ in range(repeats):
-        t = time.process_time()
-        out = f()
-        best = min(best, time.process_time() - t)
-    return best, out
 
 
 @nb.njit(fastmath=FAST)
@@ -101,7 +91,7 @@ def main():
     windows = sorted({4, W0, 10, 17, 25})
     step, solve = [], []
     for W in windows:
-        t, res = cpu(lambda: rv.simulate_pass(track, veh, SPEED, DT, window=W))
+        t, res = cpu(lambda: rv.simulate_pass(track, veh, SPEED, DT, window=W), REPEATS)
         step.append(t / res.info["n_steps"] * 1e9)
         solve.append(_solve_ns(track, 2 * W + 2))
     nodes = 2 * np.array(windows) + 2  # the wheel's bay and W sleepers either side
