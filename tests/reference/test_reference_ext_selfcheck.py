@@ -9,49 +9,22 @@ the very equations each time step must satisfy (whose solution is unique).
 import numpy as np
 import pytest
 
-try:  # package-style import (tests/reference has an __init__.py)
-    from .vti_reference import G_GRAV, Track, cosine_dip, hertz_G, reference_pass, reference_static
-    from .vti_reference_ext import (
-        RESTING,
-        FlexibilityModel,
-        car_static_axle_loads,
-        fe_static_equilibrium,
-        flexibility_static_tensionless,
-        reference_car_pass,
-        reference_pass_tensionless,
-        reference_static_tensionless,
-        static_deflection_tensionless,
-    )
-except ImportError:  # pragma: no cover - e.g. run as a plain module
-    import os
-    import sys
-
-    sys.path.insert(0, os.path.dirname(__file__))
-    from vti_reference import (  # type: ignore[no-redef]
-        G_GRAV, Track, cosine_dip, hertz_G, reference_pass, reference_static,
-    )
-    from vti_reference_ext import (  # type: ignore[no-redef]
-        RESTING,
-        FlexibilityModel,
-        car_static_axle_loads,
-        fe_static_equilibrium,
-        flexibility_static_tensionless,
-        reference_car_pass,
-        reference_pass_tensionless,
-        reference_static_tensionless,
-        static_deflection_tensionless,
-    )
-
-RAIL = dict(E=2.1e11, I=3.055e-5, A=7.686e-3, rho=7850.0)  # UIC60
-VEHICLE = dict(
-    m_c=6156.0, m_b=3079.75, m_w=1264.0, k_p=1.1e6, c_p=6e4, k_s=6.8e5, c_s=3e4, R=0.5
+# the rail, the locomotive's 1/8 car and the damping of the reference's own self-checks
+from .test_reference_selfcheck import C_SUPPORT, DAMPING, F_WHEEL, K_USP, RAIL, SPACING, VEHICLE
+from .vti_reference import G_GRAV, Track, cosine_dip, hertz_G, reference_pass, reference_static
+from .vti_reference_ext import (
+    RESTING,
+    FlexibilityModel,
+    car_static_axle_loads,
+    fe_static_equilibrium,
+    flexibility_static_tensionless,
+    reference_car_pass,
+    reference_pass_tensionless,
+    reference_static_tensionless,
+    static_deflection_tensionless,
 )
-DAMPING = dict(p=0.5, q=2e-4)
-C_SUPPORT = 5e4
-SPACING = 0.6
-K_USP = 21.4e6
+
 K_NO_USP = 64.7e6
-F_WHEEL = 103e3
 W_TOTAL = (VEHICLE["m_c"] + VEHICLE["m_b"] + VEHICLE["m_w"]) * G_GRAV
 W_SELF = RAIL["rho"] * RAIL["A"] * G_GRAV  # rail weight per metre, N/m
 EI = RAIL["E"] * RAIL["I"]

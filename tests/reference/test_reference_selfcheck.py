@@ -10,28 +10,14 @@ import math
 import numpy as np
 import pytest
 
-try:  # package-style import (tests/reference has an __init__.py)
-    from .vti_reference import (
-        G_GRAV,
-        cosine_dip,
-        flexibility_static,
-        n_padding_sleepers,
-        reference_pass,
-        reference_static,
-    )
-except ImportError:  # pragma: no cover - e.g. run as a plain module
-    import os
-    import sys
-
-    sys.path.insert(0, os.path.dirname(__file__))
-    from vti_reference import (  # type: ignore[no-redef]
-        G_GRAV,
-        cosine_dip,
-        flexibility_static,
-        n_padding_sleepers,
-        reference_pass,
-        reference_static,
-    )
+from .vti_reference import (
+    G_GRAV,
+    cosine_dip,
+    flexibility_static,
+    n_padding_sleepers,
+    reference_pass,
+    reference_static,
+)
 
 # UIC60 rail, MODEL.md section 4
 RAIL = dict(E=2.1e11, I=3.055e-5, A=7.686e-3, rho=7850.0)

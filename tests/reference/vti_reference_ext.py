@@ -46,34 +46,21 @@ from scipy.linalg import cho_factor, cho_solve, cholesky, solve_triangular
 from scipy.optimize import nnls
 from scipy.sparse.linalg import splu
 
-try:  # package-style import (tests/reference has an __init__.py)
-    from .vti_reference import (
-        G_GRAV,
-        Track,
-        _as_section_array,
-        _evaluate_roughness,
-        _newmark_constants,
-        _newmark_update,
-        _pad_constant,
-        hermite_N,
-        hertz_G,
-        n_padding_sleepers,
-        ss_beam_influence,
-    )
-except ImportError:  # pragma: no cover - run as a plain module
-    from vti_reference import (  # type: ignore[no-redef]
-        G_GRAV,
-        Track,
-        _as_section_array,
-        _evaluate_roughness,
-        _newmark_constants,
-        _newmark_update,
-        _pad_constant,
-        hermite_N,
-        hertz_G,
-        n_padding_sleepers,
-        ss_beam_influence,
-    )
+# imported as the package tests/reference (it has an __init__.py; the tests and
+# docs/scripts put tests/ on the path)
+from .vti_reference import (
+    G_GRAV,
+    Track,
+    _as_section_array,
+    _evaluate_roughness,
+    _newmark_constants,
+    _newmark_update,
+    _pad_constant,
+    hermite_N,
+    hertz_G,
+    n_padding_sleepers,
+    ss_beam_influence,
+)
 
 SUPPORT_LAWS = ("linear", "tensionless")
 
