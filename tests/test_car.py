@@ -60,7 +60,7 @@ def test_bogies_over_a_rail_dip_vs_blind_reference(supports):
     assert np.max(np.abs(whole.contact_force - ref["contact_force"])) < 1e-8 * CAR.static_wheel_loads[0]
     np.testing.assert_allclose(whole.peak_sleeper_force, ref["peak_sleeper_force"], rtol=1e-8)
     windowed = rv.simulate_pass(track, CAR, V100, 1e-4, roughness=_dip, lead_in=20.0 + span, lead_out=10.0)
-    assert windowed.info["kernel"] == "general"
+    assert windowed.info["kernel"] == ("single-window" if supports == "linear" else "general")
     assert np.max(np.abs(windowed.contact_force - ref["contact_force"])) < 1e-2 * CAR.static_wheel_loads[0]
     np.testing.assert_allclose(windowed.peak_sleeper_force, ref["peak_sleeper_force"], rtol=1e-2)
 
@@ -153,12 +153,44 @@ def test_car_bad_inputs():
         rv.Train([rv.Car(**base)] * 2, gaps=[1.0, 2.0])
 
 
+def _force_general_kernel(monkeypatch):
+    """Run the cases of the single-window kernel on the general one."""
+    from railvti import integrator
+    monkeypatch.setattr(integrator, "single_window_kernel", integrator.general_kernel)
+
+
+@pytest.mark.parametrize("car, window", [(CAR, 6), (CAR, None), (rv.Car.freight_wagon(), 6)])
+def test_single_window_kernel_repeats_the_general_kernel(monkeypatch, car, window):
+    """A single car on linear supports runs on window.single_window_kernel, written for that
+    case with the general kernel's arithmetic in the same order: the two agree to rounding (on
+    the development machine bit for bit; 1e-9 leaves room for a compiler that contracts a sum
+    differently, which the dynamics of a pass can amplify by a few decades), while any slip in
+    the bookkeeping (windows, peaks, vehicle) shows at O(1)."""
+    rng = np.random.default_rng(4)
+    track = rv.Track(stiffness=60e6 * np.exp(rng.normal(0, 0.2, 120)), height=rng.normal(0, 1e-3, 120))
+    kw = dict(window=window, roughness=_dip, history_sleepers=[20, 70])
+    fast = rv.simulate_pass(track, car, V100, 1e-4, **kw)
+    assert fast.info["kernel"] == "single-window" and fast.info["windows"] == 1
+    _force_general_kernel(monkeypatch)
+    ref = rv.simulate_pass(track, car, V100, 1e-4, **kw)
+    scale = np.max(car.static_wheel_loads)
+    for name in ("contact_force", "axle_peak_sleeper_force", "sleeper_force_history"):
+        assert np.max(np.abs(getattr(fast, name) - getattr(ref, name))) < 1e-9 * scale, name
+    assert np.max(np.abs(fast.wheel_displacement - ref.wheel_displacement)) < 1e-9 * np.max(
+        np.abs(ref.wheel_displacement))
+    assert fast.info["iterations"] == ref.info["iterations"]
+
+
 @pytest.mark.slow
-def test_strongly_coupled_contact_is_finished_by_gauss_seidel():
+@pytest.mark.parametrize("kernel", ["single-window", "general"])
+def test_strongly_coupled_contact_is_finished_by_gauss_seidel(monkeypatch, kernel):
     """A long time step makes the wheels of a short bogie couple strongly within a step (the
     rail's inertia no longer confines a load's response), so that the Jacobi sweeps hand some
-    steps over to Gauss-Seidel; the slow pass still matches the static superposition."""
+    steps over to Gauss-Seidel; the slow pass still matches the static superposition (on both
+    kernels that run a car on linear supports)."""
     from dataclasses import replace
+    if kernel == "general":
+        _force_general_kernel(monkeypatch)
     car = replace(CAR, wheelbase=1.2)
     track = rv.Track(stiffness=np.full(60, 21.4e6))
     res = rv.simulate_pass(track, car, 5 / 3.6, 1e-2)

@@ -50,7 +50,8 @@ from .track import (Rail, Track, assemble_rail_band, element_mass, element_stiff
                     STATIC_PADDING, padded, padding_nodes, static_load_response, unloaded_state,
                     winkler_parameters)
 from .vehicle import Vehicle, _static_wheel_loads
-from .window import general_kernel, newmark_constants, newmark_update, shift
+from .window import (CAR_LANES, general_kernel, newmark_constants, newmark_update, shift,
+                     single_window_kernel)
 
 NEWMARK_BETA = 0.25
 NEWMARK_GAMMA = 0.5
@@ -90,10 +91,10 @@ class PassResult:
     axle_loads : ndarray, shape (axles,)
         Static wheel load of each axle [N] (on this rail).
     info : dict
-        Settings and solver statistics (window, padding, coupling, iterations; for the general
-        kernel also the active-set rounds of tensionless supports and ``gauss_seidel_steps``,
-        the steps whose contact forces of several wheels the Jacobi sweeps left to
-        Gauss-Seidel).
+        Settings and solver statistics (window, padding, coupling, iterations, ``kernel``:
+        ``"paper"``, ``"general"`` or ``"single-window"``; for the last two also the
+        active-set rounds of tensionless supports and ``gauss_seidel_steps``, the steps whose
+        contact forces of several wheels the Jacobi sweeps left to Gauss-Seidel).
     """
 
     time: np.ndarray
@@ -265,7 +266,9 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
     The paper's model (the 1/8-car :class:`~railvti.Vehicle` on linear supports) runs on the
     kernel of this module; tensionless supports (``Track(supports="tensionless")``) and vehicles
     with several wheels run on the general kernel of :mod:`railvti.window`, which for the
-    paper's model agrees with this one to rounding.
+    paper's model agrees with this one to rounding (a single car on linear supports on that
+    module's single-window kernel, bit for bit the general kernel's results; ``info["kernel"]``
+    says which ran).
 
     Parameters
     ----------
@@ -612,7 +615,13 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     b_, gm = NEWMARK_BETA, NEWMARK_GAMMA
     a0c, a1c = 1.0 / (b_ * dt * dt), gm / (b_ * dt)
     hist_nodes = np.zeros(0, np.int64) if hist_idx is None else hist_idx + n_before
-    P, zw, peak_ax, hist, stats, position, time = general_kernel(
+    # several wheels in one window on one vehicle, linear supports (a single car): the same
+    # step, written for that case (window.single_window_kernel, bit for bit the general
+    # kernel's results); one wheel on linear supports is the paper's model, on its own kernel
+    single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
+                     and nbd <= CAR_LANES)
+    kernel = single_window_kernel if single_window else general_kernel
+    P, zw, peak_ax, hist, stats, position, time = kernel(
         (k, c, static_force, d, a0), node_blocks(rail, l, a0c, a1c),
         (l, x_nodes0, dt, speed, x_start, n_steps, W_kernel),
         (wstart, wn, wspan, wax0, wax1, u0d, u0r),
@@ -631,7 +640,8 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
         axle_peak_sleeper_force=axle_peak, axle_offsets=offsets, axle_loads=P0,
         info=dict(window=window, padding=(n_before, n_after), coupling="condensed", dt=dt, speed=speed,
                   n_steps=n_steps, iterations=int(stats[3]), lead_in=lead_in, lead_out=lead_out,
-                  newmark=(b_, gm), kernel="general", supports=track.supports, windows=nwin,
+                  newmark=(b_, gm), kernel="single-window" if single_window else "general",
+                  supports=track.supports, windows=nwin,
                   active_set_rounds=int(stats[0]), max_rounds_per_step=int(stats[1]),
                   resting_events=int(stats[2]), gauss_seidel_steps=int(stats[4])))
 

@@ -50,6 +50,11 @@ One step, solved exactly (all within a window's factorisation, see :mod:`railvti
    to the nearest axle of its window, so each sleeper gets one load cycle per axle even where
    the force of two close axles merges into one hump).
 
+A single car on linear supports (one window, one vehicle block) runs on
+:func:`single_window_kernel`: the same step with the same arithmetic in the same order, written
+for that case without the general kernel's window, block and support-state bookkeeping, bit
+for bit the general kernel's results and about a quarter cheaper per step.
+
 References
 ----------
 .. [1] M. Hintermüller, K. Ito, K. Kunisch, "The primal-dual active set strategy as a semismooth
@@ -868,4 +873,363 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                 g = start[w] + j
                 peak_ax[a, g] = max(peak_ax[a, g], pwa[a, j])
     stats = np.array([n_rounds, max_rounds, n_rest_events, n_sweeps, n_gs], np.int64)
+    return P, zw, peak_ax, hist, stats, position, time
+
+
+#: vehicle DOFs of the single-window kernel's vector lanes (the four-axle car has 10)
+CAR_LANES = 12
+
+
+@nb.njit(cache=True, nogil=True, fastmath=FAST)
+def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options):
+    """:func:`general_kernel` for its most common case: one window, one vehicle block of at most
+    :data:`CAR_LANES` DOFs (a four-axle car, or any vehicle whose axles share one window) and
+    linear supports. Same arguments and results, and the same arithmetic in the same order, so
+    the two agree bit for bit (tests/test_car.py); about a quarter cheaper per step.
+
+    The saving is in how the step is written, not in what it computes: the window's state is in
+    one-dimensional arrays (no window index in the node loops), there are no support states and
+    no active-set loop, the vehicle's free response is summed in twelve scalar accumulators (a
+    fixed width the compiler keeps in three vector registers, where the general kernel's loops
+    over a run-time number of DOFs run mostly in scalar remainder code), and the wheels'
+    compliances, which depend on their positions only, are formed before the window's solve.
+    """
+    k, c, s, d, a0 = track
+    Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
+    l, x_nodes0, dt, speed, x_start, n_steps, W = geometry
+    start_in, wn, wspan, wax0, wax1, u0d, u0r = windows
+    offset, rough, Gc, P0 = axles
+    z0, zc, Az, Av, Aa, zu, blk, wdof, loc, bax, nbax = vehicle
+    tensionless, hist_nodes = options
+    if tensionless or wn.shape[0] != 1 or z0.shape[0] != 1 or z0.shape[1] > CAR_LANES:
+        raise ValueError("single_window_kernel: one window, one vehicle block of at most "
+                         "CAR_LANES DOFs and linear supports only")
+    B = Bc.reshape(2, 2)
+    inv_l = 1.0 / l
+    gamma = 0.5
+    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
+    nax = offset.shape[0]
+    nbd = z0.shape[1]
+    nw = wn[0]
+    nv = (nw + 7) // 8 * 8
+    start = start_in[0]
+    span = wspan[0]
+    n_nodes = k.shape[0]
+    fscale = 0.0
+
+    # node-wise window state with one always-zero node either side (index j + 1 is node j)
+    ud = np.zeros(nv + 2)
+    ur = np.zeros(nv + 2)
+    vd = np.zeros(nv + 2)
+    vr = np.zeros(nv + 2)
+    ad = np.zeros(nv + 2)
+    ar = np.zeros(nv + 2)
+    Yd = np.zeros(nv + 2)
+    Yr = np.zeros(nv + 2)
+    Zd = np.zeros(nv + 2)
+    Zr = np.zeros(nv + 2)
+    kw = np.zeros(nv)
+    cw = np.zeros(nv)
+    sw = np.zeros(nv)
+    es = np.zeros(nv)
+    Rw = np.zeros(nv)
+    rd = np.zeros(nv)
+    rr = np.zeros(nv)
+    fd = np.zeros(nv)
+    fr = np.zeros(nv)
+    td = np.zeros(nv)
+    tr = np.zeros(nv)
+    tmpd = np.zeros(nv)
+    tmpr = np.zeros(nv)
+    a00 = np.zeros(nw)
+    sinv = np.zeros((3, nw))
+    qrf = np.zeros((4, nw))
+    ebay = np.zeros(nax, np.int64)
+    sax = np.zeros(nax)
+    jbr = np.full(nax, -1, np.int64)
+    Nf = np.zeros((nax, 4))
+    gd = np.zeros((nax, 4, nv))
+    gr = np.zeros((nax, 4, nv))
+    peak_ax = np.empty((nax, n_nodes))
+    for a in range(nax):
+        fscale = max(fscale, P0[a])
+        for g in range(n_nodes):
+            peak_ax[a, g] = s[g]
+    pwa = np.zeros((nax, nv))
+    cut = np.zeros(nax + 1, np.int64)
+    for j in range(nw):
+        g = start + j
+        kw[j] = k[g]
+        cw[j] = c[g]
+        sw[j] = s[g]
+        ud[j + 1] = u0d[0, j]
+        ur[j + 1] = u0r[0, j]
+        a00[j], _, es[j] = _support_terms(CONTACT, k[g], c[g], s[g], d[g], a1c, a_rail[0])
+        Rw[j] = sw[j] + kw[j] * ud[j + 1]
+    twisted_factor(a00, a_rail[1], a_rail[2], B, sinv, qrf)
+    for i in range(1, nw + 1):
+        Zd[i] = a1c * ud[i]
+        Zr[i] = a1c * ur[i]
+        Yd[i] = a0c * ud[i] + p * Zd[i]
+        Yr[i] = a0c * ur[i] + p * Zr[i]
+    for a in range(nax):
+        for j in range(nw):
+            pwa[a, j] = Rw[j]
+
+    # the vehicle in CAR_LANES lanes: state, free-step matrices and unit responses, zero-padded
+    L = CAR_LANES
+    z = np.zeros(L)
+    zdv = np.zeros(L)
+    zdd = np.zeros(L)
+    zfree = np.zeros(L)
+    zn = np.zeros(L)
+    zcp = np.zeros(L)
+    Azp = np.zeros((nbd, L))
+    Avp = np.zeros((nbd, L))
+    Aap = np.zeros((nbd, L))
+    zup = np.zeros((nax, L))
+    for m2 in range(nbd):
+        z[m2] = z0[0, m2]
+        zcp[m2] = zc[0, m2]
+        for i in range(nbd):
+            Azp[m2, i] = Az[0, m2, i]
+            Avp[m2, i] = Av[0, m2, i]
+            Aap[m2, i] = Aa[0, m2, i]
+    for r in range(nbax[0]):
+        m2 = bax[0, r]
+        for i in range(nbd):
+            zup[r, i] = zu[0, i, loc[m2]]
+
+    P = np.zeros((n_steps + 1, nax))
+    zw = np.zeros((n_steps + 1, nax))
+    position = np.empty(n_steps + 1)
+    time = np.empty(n_steps + 1)
+    nh = hist_nodes.shape[0]
+    hist = np.empty((n_steps + 1, nh))
+    Pn = P0.copy()
+    tn = np.empty(nax)
+    tp1 = np.empty(nax)
+    tp2 = np.empty(nax)
+    tj = np.empty(nax)
+    Pj = np.empty(nax)
+    dfn = np.empty(nax)
+    for a in range(nax):
+        P[0, a] = P0[a]
+        zw[0, a] = z[wdof[a]]
+        tn[a] = np.sqrt(Gc[a] * P0[a] ** (2.0 / 3.0) / Gc[a])
+        tp1[a] = tn[a]
+        tp2[a] = tn[a]
+    position[0] = x_start
+    time[0] = 0.0
+    for m in range(nh):
+        g = hist_nodes[m]
+        hist[0, m] = Rw[g - start] if start <= g < start + nw else s[g]
+    dfree = np.zeros(nax)
+    wa = np.zeros(nax)
+    tguess = np.zeros(nax)
+    # every wheel couples with every other (one window, one vehicle): the layout of
+    # general_kernel's coupling lists with all wheels listed in order
+    awin = np.zeros(nax, np.int64)
+    nbc = np.full(nax, nax, np.int64)
+    nbi = np.zeros((nax, nax), np.int64)
+    cv = np.zeros((nax, nax))
+    for a in range(nax):
+        for m2 in range(nax):
+            nbi[a, m2] = m2
+            cv[a, m2] = -zu[0, wdof[a], loc[m2]]
+    Cn = np.zeros((nax, nax))
+    Hc = np.zeros((nax, nax, 4, 4))
+    Hon = np.zeros((nax, nax), np.bool_)
+    stale = True
+    n_sweeps = 0
+    n_gs = 0
+
+    for n in range(1, n_steps + 1):
+        x = x_start + speed * dt * n
+        # --- the window follows the leading axle
+        e = int((x - offset[0] - x_nodes0) * inv_l + 1e-12)
+        target = e - W - span
+        if start < target:
+            while start < target:
+                for b in range(nax):
+                    peak_ax[b, start] = max(peak_ax[b, start], pwa[b, 0])
+                for arr in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
+                    shift(arr, nw)
+                for j in range(nw - 1):
+                    kw[j] = kw[j + 1]
+                    cw[j] = cw[j + 1]
+                    sw[j] = sw[j + 1]
+                    es[j] = es[j + 1]
+                    a00[j] = a00[j + 1]
+                    for b in range(nax):
+                        pwa[b, j] = pwa[b, j + 1]
+                start += 1
+                g = start + nw - 1
+                j = nw - 1
+                kw[j] = k[g]
+                cw[j] = c[g]
+                sw[j] = s[g]
+                a00[j], _, es[j] = _support_terms(CONTACT, k[g], c[g], s[g], d[g], a1c, a_rail[0])
+                for b in range(nax):
+                    pwa[b, j] = peak_ax[b, g]
+            twisted_factor(a00, a_rail[1], a_rail[2], B, sinv, qrf)
+            for b in range(nax):
+                jbr[b] = -1
+        # --- axles: bay, shape functions, unit responses of the bay
+        for a in range(nax):
+            sa = (x - offset[a] - x_nodes0) * inv_l
+            sax[a] = sa
+            e = int(sa + 1e-12)
+            xi = sa - e
+            xi2 = xi * xi
+            xi3 = xi2 * xi
+            Nf[a, 0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
+            Nf[a, 1] = l * (xi - 2.0 * xi2 + xi3)
+            Nf[a, 2] = 3.0 * xi2 - 2.0 * xi3
+            Nf[a, 3] = l * (-xi2 + xi3)
+            ebay[a] = e
+            jb = e - start
+            if jb != jbr[a]:
+                for mm in range(4):
+                    _unit_load_response(sinv, qrf, nw, jb + mm // 2, mm % 2, gd[a, mm], gr[a, mm], tmpd, tmpr)
+                jbr[a] = jb
+                stale = True
+        if stale:
+            _pair_blocks(gd, gr, jbr, awin, nbc, nbi, l, Hc, Hon)
+            stale = False
+        # --- the vehicle's free response, z_free = zc + Az z + Av z' + Aa z'' (as general_kernel)
+        f0, f1, f2, f3 = zcp[0], zcp[1], zcp[2], zcp[3]
+        f4, f5, f6, f7 = zcp[4], zcp[5], zcp[6], zcp[7]
+        f8, f9, f10, f11 = zcp[8], zcp[9], zcp[10], zcp[11]
+        for m2 in range(nbd):
+            cz, cvel, cacc = z[m2], zdv[m2], zdd[m2]
+            f0 += (cz * Azp[m2, 0] + cvel * Avp[m2, 0]) + cacc * Aap[m2, 0]
+            f1 += (cz * Azp[m2, 1] + cvel * Avp[m2, 1]) + cacc * Aap[m2, 1]
+            f2 += (cz * Azp[m2, 2] + cvel * Avp[m2, 2]) + cacc * Aap[m2, 2]
+            f3 += (cz * Azp[m2, 3] + cvel * Avp[m2, 3]) + cacc * Aap[m2, 3]
+            f4 += (cz * Azp[m2, 4] + cvel * Avp[m2, 4]) + cacc * Aap[m2, 4]
+            f5 += (cz * Azp[m2, 5] + cvel * Avp[m2, 5]) + cacc * Aap[m2, 5]
+            f6 += (cz * Azp[m2, 6] + cvel * Avp[m2, 6]) + cacc * Aap[m2, 6]
+            f7 += (cz * Azp[m2, 7] + cvel * Avp[m2, 7]) + cacc * Aap[m2, 7]
+            f8 += (cz * Azp[m2, 8] + cvel * Avp[m2, 8]) + cacc * Aap[m2, 8]
+            f9 += (cz * Azp[m2, 9] + cvel * Avp[m2, 9]) + cacc * Aap[m2, 9]
+            f10 += (cz * Azp[m2, 10] + cvel * Avp[m2, 10]) + cacc * Aap[m2, 10]
+            f11 += (cz * Azp[m2, 11] + cvel * Avp[m2, 11]) + cacc * Aap[m2, 11]
+        zfree[0], zfree[1], zfree[2], zfree[3] = f0, f1, f2, f3
+        zfree[4], zfree[5], zfree[6], zfree[7] = f4, f5, f6, f7
+        zfree[8], zfree[9], zfree[10], zfree[11] = f8, f9, f10, f11
+        # --- the wheels' compliances (positions only), unloaded rail, Newton's starts
+        for a in range(nax):
+            N0, N1, N2, N3 = Nf[a, 0], Nf[a, 1], Nf[a, 2], Nf[a, 3]
+            for m2 in range(nax):
+                cc = cv[a, m2]
+                if Hon[a, m2]:
+                    rs = 0.0
+                    for mm in range(4):
+                        rs += Nf[m2, mm] * ((N0 * Hc[a, m2, 0, mm] + N1 * Hc[a, m2, 1, mm])
+                                            + (N2 * Hc[a, m2, 2, mm] + N3 * Hc[a, m2, 3, mm]))
+                    cc += rs
+                Cn[a, m2] = cc
+            ie = 2 * ebay[a]
+            wa[a] = (N0 * a0[ie] + N1 * a0[ie + 1]) + (N2 * a0[ie + 2] + N3 * a0[ie + 3])
+            if tp2[a] > 0.0:
+                tguess[a] = 3.0 * (tn[a] - tp1[a]) + tp2[a]
+            else:
+                tguess[a] = tn[a]
+            tp2[a] = tp1[a]
+            tp1[a] = tn[a]
+        # --- effective load and free response of the window
+        _window_load(Mg, Mc, Kg, Kc, q, Yd, Yr, Zd, Zr, cw, es, rd, rr, nv)
+        twisted_solve(sinv, qrf, rd, rr, fd, fr, nw)
+        # --- contact forces: Jacobi sweeps, Gauss-Seidel if they do not settle (general_kernel)
+        dscale = 0.0
+        for a in range(nax):
+            jb = jbr[a]
+            N0, N1, N2, N3 = Nf[a, 0], Nf[a, 1], Nf[a, 2], Nf[a, 3]
+            wr = wa[a] + ((N0 * fd[jb] + N1 * fr[jb]) + (N2 * fd[jb + 1] + N3 * fr[jb + 1]))
+            dfree[a] = zfree[wdof[a]] - wr + rough[n, a]
+        for a in range(nax):
+            t = tguess[a]
+            Pn[a] = t * t * t if t > 0.0 else 0.0
+            tn[a] = t
+            dscale = max(dscale, abs(dfree[a]))
+        done = False
+        for sweep in range(1, JACOBI_SWEEPS + 1):
+            for a in range(nax):
+                df = dfree[a]
+                for m2 in range(nax):
+                    if m2 != a:
+                        df -= Cn[a, m2] * Pn[m2]
+                dfn[a] = df
+            for a in range(nax):
+                Pj[a], tj[a] = solve_condensed(dfn[a], Cn[a, a], Gc[a], tn[a])
+            done = True
+            for a in range(nax):
+                r = 0.0
+                for m2 in range(nax):
+                    if m2 != a:
+                        r += Cn[a, m2] * (Pj[m2] - Pn[m2])
+                if abs(r) > 1e-11 * dscale:
+                    done = False
+            for a in range(nax):
+                Pn[a] = Pj[a]
+                tn[a] = tj[a]
+            n_sweeps += 1
+            if done:
+                break
+        if not done:
+            for a in range(nax):
+                tguess[a] = tn[a]
+            n_sweeps += _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn)
+            n_gs += 1
+        # --- the vehicle's new state
+        for i in range(L):
+            zn[i] = zfree[i]
+        for r in range(nbax[0]):
+            pr = Pn[bax[0, r]]
+            for i in range(L):
+                zn[i] += pr * zup[r, i]
+        for i in range(L):
+            znew = zn[i]
+            an = a0c * (znew - z[i]) - a2c * zdv[i] - a3c * zdd[i]
+            zdv[i] = zdv[i] + dt * ((1.0 - gamma) * zdd[i] + gamma * an)
+            zdd[i] = an
+            z[i] = znew
+        # --- the rail: free response plus the wheels' unit responses, Newmark update, peaks
+        for j in range(nv):
+            td[j] = fd[j]
+            tr[j] = fr[j]
+        for a in range(nax):
+            c0, c1, c2, c3 = Pn[a] * Nf[a, 0], Pn[a] * Nf[a, 1], Pn[a] * Nf[a, 2], Pn[a] * Nf[a, 3]
+            for j in range(nv):
+                td[j] += (c0 * gd[a, 0, j] + c1 * gd[a, 1, j]) + (c2 * gd[a, 2, j] + c3 * gd[a, 3, j])
+                tr[j] += (c0 * gr[a, 0, j] + c1 * gr[a, 1, j]) + (c2 * gr[a, 2, j] + c3 * gr[a, 3, j])
+        newmark_update(td, ud, vd, ad, Yd, Zd, nv, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
+        newmark_update(tr, ur, vr, ar, Yr, Zr, nv, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
+        for j in range(nv):
+            Rw[j] = sw[j] + (kw[j] * ud[j + 1] + cw[j] * vd[j + 1])
+        cut[0] = 0
+        for i in range(1, nax):
+            ab = nax - i
+            mid = 0.5 * (sax[ab] + sax[ab - 1]) - start
+            cut[i] = min(max(int(np.floor(mid)) + 1, 0), nw)
+        cut[nax] = nw
+        for i in range(nax):
+            ab = nax - 1 - i
+            for j in range(cut[i], cut[i + 1]):
+                pwa[ab, j] = max(pwa[ab, j], Rw[j])
+        for a in range(nax):
+            P[n, a] = Pn[a]
+            zw[n, a] = z[wdof[a]]
+        position[n] = x
+        time[n] = dt * n
+        for m in range(nh):
+            g = hist_nodes[m]
+            hist[n, m] = Rw[g - start] if start <= g < start + nw else s[g]
+
+    for a in range(nax):
+        for j in range(nw):
+            g = start + j
+            peak_ax[a, g] = max(peak_ax[a, g], pwa[a, j])
+    stats = np.array([0, 0, 0, n_sweeps, n_gs], np.int64)
     return P, zw, peak_ax, hist, stats, position, time
