@@ -1141,7 +1141,9 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
         # --- effective load and free response of the window
         _window_load(Mg, Mc, Kg, Kc, q, Yd, Yr, Zd, Zr, cw, es, rd, rr, nv)
         twisted_solve(sinv, qrf, rd, rr, fd, fr, nw)
-        # --- contact forces: Jacobi sweeps, Gauss-Seidel if they do not settle (general_kernel)
+        # --- contact forces: Jacobi sweeps, Gauss-Seidel if they do not settle, written out
+        # as in general_kernel: the same loops as one inline helper for both kernels made
+        # this kernel 17 % and the general one 12 % slower per step (measured, same results)
         dscale = 0.0
         for a in range(nax):
             jb = jbr[a]
