@@ -915,7 +915,6 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
     start = start_in[0]
     span = wspan[0]
     n_nodes = k.shape[0]
-    fscale = 0.0
 
     # node-wise window state with one always-zero node either side (index j + 1 is node j)
     ud = np.zeros(nv + 2)
@@ -952,7 +951,6 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
     gr = np.zeros((nax, 4, nv))
     peak_ax = np.empty((nax, n_nodes))
     for a in range(nax):
-        fscale = max(fscale, P0[a])
         for g in range(n_nodes):
             peak_ax[a, g] = s[g]
     pwa = np.zeros((nax, nv))
