@@ -513,8 +513,11 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     x_start = o_last - lead_in  # the leading axle; the last one starts lead_in before the section
     x_end = track.length + lead_out + o_last  # the last axle leaves the section by lead_out
     n_steps = int(np.floor((x_end - x_start) / (speed * dt) + 1e-9))
-    x_lead = x_start + speed * dt * np.arange(n_steps + 1)
-    rough = _irregularity(track, roughness, x_lead[:, None] - offsets[None, :])
+    if track.rail_irregularity is None and roughness is None:
+        rough = np.zeros((1, n_ax))  # a smooth rail: one row for every step (saves 8 B per axle-step)
+    else:
+        x_lead = x_start + speed * dt * np.arange(n_steps + 1)
+        rough = _irregularity(track, roughness, x_lead[:, None] - offsets[None, :])
 
     # vehicle blocks: Newmark matrices, wheels, static wheel loads
     nbd = max(bk[0].shape[0] for bk in blocks)
@@ -621,6 +624,8 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
                      and nbd <= CAR_LANES)
     kernel = single_window_kernel if single_window else general_kernel
+    out = (np.empty((n_steps + 1, n_ax)), np.empty((n_steps + 1, n_ax)),
+           np.empty((n_steps + 1, hist_nodes.size)), np.empty(n_steps + 1), np.empty(n_steps + 1))
     P, zw, peak_ax, hist, stats, position, time = kernel(
         (k, c, static_force, d, a0), node_blocks(rail, l, a0c, a1c),
         (l, x_nodes0, dt, speed, x_start, n_steps, W_kernel),
@@ -628,7 +633,7 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
         (offsets, rough, Gc, P0),
         (z0, zc, np.ascontiguousarray(Az.transpose(0, 2, 1)), np.ascontiguousarray(Av.transpose(0, 2, 1)),
          np.ascontiguousarray(Aa.transpose(0, 2, 1)), zu, blk, wdof, loc, bax, nbax),
-        (track.tensionless, hist_nodes))
+        (track.tensionless, hist_nodes), out)
     sec = slice(n_before, n_before + track.n_sleepers)
     axle_peak = peak_ax[:, sec].copy()
     single = n_ax == 1

@@ -284,7 +284,7 @@ def _solve_small(A, b, m):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
-def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
+def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     """Run one pass (see the module notes). Arguments are grouped:
 
     ``track = (k, c, s, d, a0)``: padded support stiffness [N/m], damping [N s/m], unloaded
@@ -294,12 +294,16 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
     n_steps, W)``. ``windows = (start, n_nodes, span, first_axle, last_axle, u0d, u0r)``:
     per window its first node, node count, the node span of its axles, its axle range and the
     initial static displacements. ``axles = (offset, rough, G, P0)``: per axle its distance
-    behind the leading axle [m], rail irregularity per step [m], Hertz coefficient and static
+    behind the leading axle [m], rail irregularity per step [m] (shape ``(steps + 1, axles)``, or
+    ``(1, axles)``: the same for every step, as for a smooth rail), Hertz coefficient and static
     load [N]. ``vehicle = (z0, zc, Az, Av, Aa, zu, block, wdof, local, block_axles, n_block_axles)``:
     per vehicle block (car) its initial state, the (transposed) Newmark matrices of its free step
     and its response ``zu`` to unit contact forces; per axle its block, wheel DOF and index within the
     block; per block its axles.
-    ``options = (tensionless, hist_nodes)``.
+    ``options = (tensionless, hist_nodes)``. ``out = (P, zw, hist, position, time)``: arrays the
+    kernel fills, of shapes ``(steps + 1, axles)`` twice, ``(steps + 1, len(hist_nodes))`` and
+    ``(steps + 1,)`` twice (allocated by the caller with numpy: a pass's outputs are tens of MB,
+    and numpy maps them in large pages where the kernel's own allocation faults page by page).
 
     Returns ``(P, zw, peak_axle, hist, stats, position, time)``: contact force and wheel
     displacement per step and axle, the peak support force per axle and padded node, the force
@@ -426,12 +430,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
     zdv = np.zeros((nblk, nbd))
     zdd = np.zeros((nblk, nbd))
     zfree = np.zeros((nblk, nbd))
-    P = np.zeros((n_steps + 1, nax))
-    zw = np.zeros((n_steps + 1, nax))
-    position = np.empty(n_steps + 1)
-    time = np.empty(n_steps + 1)
+    P, zw, hist, position, time = out
     nh = hist_nodes.shape[0]
-    hist = np.empty((n_steps + 1, nh))
     Pn = P0.copy()
     tn = np.empty(nax)
     tp1 = np.empty(nax)
@@ -488,6 +488,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
 
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
+        nr = n if rough.shape[0] > 1 else 0
         # --- windows follow their leading axle
         for w in range(nwin):
             a = wax0[w]
@@ -617,7 +618,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options):
                 jb = jbr[a]
                 N0, N1, N2, N3 = Nf[a, 0], Nf[a, 1], Nf[a, 2], Nf[a, 3]
                 wr = wa[a] + ((N0 * fd[w, jb] + N1 * fr[w, jb]) + (N2 * fd[w, jb + 1] + N3 * fr[w, jb + 1]))
-                dfree[a] = zfree[blk[a], wdof[a]] - wr + rough[n, a]
+                dfree[a] = zfree[blk[a], wdof[a]] - wr + rough[nr, a]
                 for r in range(nrest[w]):
                     dfree[a] += lam0[w, r] * _unit_at(gd, Nf, a, rnode[w, r])
                 for i in range(nbc[a]):
@@ -881,7 +882,7 @@ CAR_LANES = 12
 
 
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
-def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options):
+def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     """:func:`general_kernel` for its most common case: one window, one vehicle block of at most
     :data:`CAR_LANES` DOFs (a four-axle car, or any vehicle whose axles share one window) and
     linear supports. Same arguments and results, and the same arithmetic in the same order, so
@@ -998,12 +999,8 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
         for i in range(nbd):
             zup[r, i] = zu[0, i, loc[m2]]
 
-    P = np.zeros((n_steps + 1, nax))
-    zw = np.zeros((n_steps + 1, nax))
-    position = np.empty(n_steps + 1)
-    time = np.empty(n_steps + 1)
+    P, zw, hist, position, time = out
     nh = hist_nodes.shape[0]
-    hist = np.empty((n_steps + 1, nh))
     Pn = P0.copy()
     tn = np.empty(nax)
     tp1 = np.empty(nax)
@@ -1044,6 +1041,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
 
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
+        nr = n if rough.shape[0] > 1 else 0
         # --- the window follows the leading axle
         e = int((x - offset[0] - x_nodes0) * inv_l + 1e-12)
         target = e - W - span
@@ -1147,7 +1145,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             jb = jbr[a]
             N0, N1, N2, N3 = Nf[a, 0], Nf[a, 1], Nf[a, 2], Nf[a, 3]
             wr = wa[a] + ((N0 * fd[jb] + N1 * fr[jb]) + (N2 * fd[jb + 1] + N3 * fr[jb + 1]))
-            dfree[a] = zfree[wdof[a]] - wr + rough[n, a]
+            dfree[a] = zfree[wdof[a]] - wr + rough[nr, a]
         for a in range(nax):
             t = tguess[a]
             Pn[a] = t * t * t if t > 0.0 else 0.0
