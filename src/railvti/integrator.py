@@ -624,8 +624,13 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
                      and nbd <= CAR_LANES)
     kernel = single_window_kernel if single_window else general_kernel
-    out = (np.empty((n_steps + 1, n_ax)), np.empty((n_steps + 1, n_ax)),
-           np.empty((n_steps + 1, hist_nodes.size)), np.empty(n_steps + 1), np.empty(n_steps + 1))
+    # the kernel's outputs as views of one buffer: tens of MB that numpy maps in large pages
+    # (faulting them page by page cost 4 % of a car's pass)
+    ns = n_steps + 1
+    widths = np.cumsum([0, n_ax, n_ax, hist_nodes.size, 1, 1]) * ns
+    buf = np.empty(widths[-1])
+    out = tuple(buf[lo:hi].reshape(ns, -1) for lo, hi in zip(widths[:3], widths[1:4]))
+    out += (buf[widths[3]:widths[4]], buf[widths[4]:])
     P, zw, peak_ax, hist, stats, position, time = kernel(
         (k, c, static_force, d, a0), node_blocks(rail, l, a0c, a1c),
         (l, x_nodes0, dt, speed, x_start, n_steps, W_kernel),
