@@ -161,11 +161,13 @@ def _force_general_kernel(monkeypatch):
 
 @pytest.mark.parametrize("car, window", [(CAR, 6), (CAR, None), (rv.Car.freight_wagon(), 6)])
 def test_single_window_kernel_repeats_the_general_kernel(monkeypatch, car, window):
-    """A single car on linear supports runs on window.single_window_kernel, written for that
-    case with the general kernel's arithmetic in the same order: the two agree to rounding (on
-    the development machine bit for bit; 1e-9 leaves room for a compiler that contracts a sum
-    differently, which the dynamics of a pass can amplify by a few decades), while any slip in
-    the bookkeeping (windows, peaks, vehicle) shows at O(1)."""
+    """A single car on linear supports runs on window.single_window_kernel, the general kernel's
+    step written for that case (its superposition summed in another order, its rail update in
+    the load's predictor parts): the two agree to rounding, within 1e-11 of the forces on the
+    development machine after the dynamics of a pass have amplified the last bits (1e-9 leaves
+    room for another compiler's contractions), while any slip in the bookkeeping (windows,
+    peaks, vehicle) or in the update shows at O(1). The contact sweeps agree in number: a
+    rounding difference could move one step's convergence test, hence the 1e-4."""
     rng = np.random.default_rng(4)
     track = rv.Track(stiffness=60e6 * np.exp(rng.normal(0, 0.2, 120)), height=rng.normal(0, 1e-3, 120))
     kw = dict(window=window, roughness=_dip, history_sleepers=[20, 70])
@@ -178,7 +180,7 @@ def test_single_window_kernel_repeats_the_general_kernel(monkeypatch, car, windo
         assert np.max(np.abs(getattr(fast, name) - getattr(ref, name))) < 1e-9 * scale, name
     assert np.max(np.abs(fast.wheel_displacement - ref.wheel_displacement)) < 1e-9 * np.max(
         np.abs(ref.wheel_displacement))
-    assert fast.info["iterations"] == ref.info["iterations"]
+    assert abs(fast.info["iterations"] - ref.info["iterations"]) <= 1e-4 * ref.info["iterations"]
 
 
 @pytest.mark.slow

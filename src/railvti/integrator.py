@@ -267,7 +267,7 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
     kernel of this module; tensionless supports (``Track(supports="tensionless")``) and vehicles
     with several wheels run on the general kernel of :mod:`railvti.window`, which for the
     paper's model agrees with this one to rounding (a single car on linear supports on that
-    module's single-window kernel, bit for bit the general kernel's results; ``info["kernel"]``
+    module's single-window kernel, the general kernel's results to rounding; ``info["kernel"]``
     says which ran).
 
     Parameters
@@ -619,8 +619,8 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     a0c, a1c = 1.0 / (b_ * dt * dt), gm / (b_ * dt)
     hist_nodes = np.zeros(0, np.int64) if hist_idx is None else hist_idx + n_before
     # several wheels in one window on one vehicle, linear supports (a single car): the same
-    # step, written for that case (window.single_window_kernel, bit for bit the general
-    # kernel's results); one wheel on linear supports is the paper's model, on its own kernel
+    # step, written for that case (window.single_window_kernel, the general kernel's results
+    # to rounding); one wheel on linear supports is the paper's model, on its own kernel
     single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
                      and nbd <= CAR_LANES)
     kernel = single_window_kernel if single_window else general_kernel

@@ -51,9 +51,10 @@ One step, solved exactly (all within a window's factorisation, see :mod:`railvti
    the force of two close axles merges into one hump).
 
 A single car on linear supports (one window, one vehicle block) runs on
-:func:`single_window_kernel`: the same step with the same arithmetic in the same order, written
-for that case without the general kernel's window, block and support-state bookkeeping, bit
-for bit the general kernel's results and about a quarter cheaper per step.
+:func:`single_window_kernel`: the same step, written for that case without the general kernel's
+window, block and support-state bookkeeping, and with the rail's Newmark update kept in the
+effective load's predictor parts alone. It agrees with the general kernel to rounding (1e-11
+of the forces over a pass) and costs about 0.6 of its step.
 
 References
 ----------
@@ -885,8 +886,9 @@ CAR_LANES = 12
 def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     """:func:`general_kernel` for its most common case: one window, one vehicle block of at most
     :data:`CAR_LANES` DOFs (a four-axle car, or any vehicle whose axles share one window) and
-    linear supports. Same arguments and results, and the same arithmetic in the same order, so
-    the two agree bit for bit (tests/test_car.py); about a quarter cheaper per step.
+    linear supports. Same arguments, the same step and the same results to rounding: the forces
+    of a pass agree within about 1e-11 of their size, the contact sweeps in number
+    (tests/test_car.py); about 0.6 of the general kernel's cost per step.
 
     The saving is in how the step is written, not in what it computes: the window's state is in
     one-dimensional arrays (no window index in the node loops), there are no support states and
@@ -894,6 +896,11 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
     fixed width the compiler keeps in three vector registers, where the general kernel's loops
     over a run-time number of DOFs run mostly in scalar remainder code), and the wheels'
     compliances, which depend on their positions only, are formed before the window's solve.
+    Two changes of arithmetic make the results differ from the general kernel's in the last
+    bits: the wheels' unit responses are added as one chain of multiply-adds per node, and the
+    rail's Newmark update is carried in the predictor parts ``Y, Z`` of the next effective load
+    alone (see the update's comment), without storing displacements, velocities and
+    accelerations.
     """
     k, c, s, d, a0 = track
     Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
@@ -917,13 +924,8 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
     span = wspan[0]
     n_nodes = k.shape[0]
 
-    # node-wise window state with one always-zero node either side (index j + 1 is node j)
-    ud = np.zeros(nv + 2)
-    ur = np.zeros(nv + 2)
-    vd = np.zeros(nv + 2)
-    vr = np.zeros(nv + 2)
-    ad = np.zeros(nv + 2)
-    ar = np.zeros(nv + 2)
+    # node-wise window state with one always-zero node either side (index j + 1 is node j):
+    # the predictor parts Y, Z of the effective load only (see the rail's update below)
     Yd = np.zeros(nv + 2)
     Yr = np.zeros(nv + 2)
     Zd = np.zeros(nv + 2)
@@ -961,16 +963,14 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
         kw[j] = k[g]
         cw[j] = c[g]
         sw[j] = s[g]
-        ud[j + 1] = u0d[0, j]
-        ur[j + 1] = u0r[0, j]
         a00[j], _, es[j] = _support_terms(CONTACT, k[g], c[g], s[g], d[g], a1c, a_rail[0])
-        Rw[j] = sw[j] + kw[j] * ud[j + 1]
+        Rw[j] = sw[j] + kw[j] * u0d[0, j]
+        # at rest: y1 = a0 u, y2 = a1 u
+        Zd[j + 1] = a1c * u0d[0, j]
+        Zr[j + 1] = a1c * u0r[0, j]
+        Yd[j + 1] = a0c * u0d[0, j] + p * Zd[j + 1]
+        Yr[j + 1] = a0c * u0r[0, j] + p * Zr[j + 1]
     twisted_factor(a00, a_rail[1], a_rail[2], B, sinv, qrf)
-    for i in range(1, nw + 1):
-        Zd[i] = a1c * ud[i]
-        Zr[i] = a1c * ur[i]
-        Yd[i] = a0c * ud[i] + p * Zd[i]
-        Yr[i] = a0c * ur[i] + p * Zr[i]
     for a in range(nax):
         for j in range(nw):
             pwa[a, j] = Rw[j]
@@ -1033,6 +1033,8 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             nbi[a, m2] = m2
             cv[a, m2] = -zu[0, wdof[a], loc[m2]]
     Cn = np.zeros((nax, nax))
+    c2z = 2.0 * a1c
+    cyu = 4.0 * a0c + 2.0 * p * a1c
     Hc = np.zeros((nax, nax, 4, 4))
     Hon = np.zeros((nax, nax), np.bool_)
     stale = True
@@ -1049,7 +1051,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             while start < target:
                 for b in range(nax):
                     peak_ax[b, start] = max(peak_ax[b, start], pwa[b, 0])
-                for arr in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
+                for arr in (Yd, Yr, Zd, Zr):
                     shift(arr, nw)
                 for j in range(nw - 1):
                     kw[j] = kw[j + 1]
@@ -1194,18 +1196,36 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             zdd[i] = an
             z[i] = znew
         # --- the rail: free response plus the wheels' unit responses, Newmark update, peaks
+        # summed as one chain of multiply-adds per node (general_kernel sums each wheel's four
+        # terms as a tree first): one operation fewer per term, on the step's critical path
+        c0, c1, c2, c3 = Pn[0] * Nf[0, 0], Pn[0] * Nf[0, 1], Pn[0] * Nf[0, 2], Pn[0] * Nf[0, 3]
         for j in range(nv):
-            td[j] = fd[j]
-            tr[j] = fr[j]
-        for a in range(nax):
+            td[j] = fd[j] + c0 * gd[0, 0, j] + c1 * gd[0, 1, j] + c2 * gd[0, 2, j] + c3 * gd[0, 3, j]
+            tr[j] = fr[j] + c0 * gr[0, 0, j] + c1 * gr[0, 1, j] + c2 * gr[0, 2, j] + c3 * gr[0, 3, j]
+        for a in range(1, nax):
             c0, c1, c2, c3 = Pn[a] * Nf[a, 0], Pn[a] * Nf[a, 1], Pn[a] * Nf[a, 2], Pn[a] * Nf[a, 3]
             for j in range(nv):
-                td[j] += (c0 * gd[a, 0, j] + c1 * gd[a, 1, j]) + (c2 * gd[a, 2, j] + c3 * gd[a, 3, j])
-                tr[j] += (c0 * gr[a, 0, j] + c1 * gr[a, 1, j]) + (c2 * gr[a, 2, j] + c3 * gr[a, 3, j])
-        newmark_update(td, ud, vd, ad, Yd, Zd, nv, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
-        newmark_update(tr, ur, vr, ar, Yr, Zr, nv, a0c, a1c, a2c, a3c, a4c, a5c, p, dt, gamma)
+                td[j] = td[j] + c0 * gd[a, 0, j] + c1 * gd[a, 1, j] + c2 * gd[a, 2, j] + c3 * gd[a, 3, j]
+                tr[j] = tr[j] + c0 * gr[a, 0, j] + c1 * gr[a, 1, j] + c2 * gr[a, 2, j] + c3 * gr[a, 3, j]
+        # The update in the predictor parts alone: with the average-acceleration constants
+        # (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0) Newmark's v' = a1 u' - y2 and a' = a0 u' - y1, so
+        # y2' = 2 a1 u' - y2 and y1' = 4 a0 u' - a2 y2 - y1, and with Y = y1 + p y2, Z = y2:
+        # Y' = (4 a0 + 2 p a1) u' - Y - a2 Z. The displacements, velocities and accelerations
+        # need not be stored (general_kernel's newmark_update keeps them): one loop per DOF
+        # family instead of two, each writing fewer arrays, 9 % of the step.
         for j in range(nv):
-            Rw[j] = sw[j] + (kw[j] * ud[j + 1] + cw[j] * vd[j + 1])
+            i = j + 1
+            t = td[j]
+            zo = Zd[i]
+            Zd[i] = c2z * t - zo
+            Yd[i] = (cyu * t - Yd[i]) - a2c * zo
+            Rw[j] = sw[j] + (kw[j] * t + cw[j] * (a1c * t - zo))
+        for j in range(nv):
+            i = j + 1
+            t = tr[j]
+            zo = Zr[i]
+            Zr[i] = c2z * t - zo
+            Yr[i] = (cyu * t - Yr[i]) - a2c * zo
         cut[0] = 0
         for i in range(1, nax):
             ab = nax - i
