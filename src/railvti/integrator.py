@@ -624,11 +624,15 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
                      and nbd <= CAR_LANES)
     kernel = single_window_kernel if single_window else general_kernel
-    # the kernel's outputs as views of one buffer: tens of MB that numpy maps in large pages
-    # (faulting them page by page cost 4 % of a car's pass)
+    # The kernel's outputs as views of one buffer, so that malloc serves the next pass from the
+    # memory this one frees: separate arrays of 3-12 MB were mapped afresh for each pass of a
+    # car and faulted in page by page (4 % of its cost). The buffer comes from numba's
+    # allocator, not numpy's: numpy advises the kernel to back arrays over 4 MB with huge
+    # pages, and where the kernel compacts memory to find them (defrag=madvise) that cost a
+    # ten-car train more system time than the faults it saves (3 %).
     ns = n_steps + 1
     widths = np.cumsum([0, n_ax, n_ax, hist_nodes.size, 1, 1]) * ns
-    buf = np.empty(widths[-1])
+    buf = _empty(int(widths[-1]))
     out = tuple(buf[lo:hi].reshape(ns, -1) for lo, hi in zip(widths[:3], widths[1:4]))
     out += (buf[widths[3]:widths[4]], buf[widths[4]:])
     P, zw, peak_ax, hist, stats, position, time = kernel(
@@ -654,6 +658,12 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
                   supports=track.supports, windows=nwin,
                   active_set_rounds=int(stats[0]), max_rounds_per_step=int(stats[1]),
                   resting_events=int(stats[2]), gauss_seidel_steps=int(stats[4])))
+
+
+@nb.njit(cache=True)
+def _empty(n):
+    """``np.empty(n)`` from numba's allocator (plain malloc, no huge-page advice)."""
+    return np.empty(n)
 
 
 def _evaluate_roughness(roughness, position):

@@ -54,7 +54,7 @@ A single car on linear supports (one window, one vehicle block) runs on
 :func:`single_window_kernel`: the same step, written for that case without the general kernel's
 window, block and support-state bookkeeping, and with the rail's Newmark update kept in the
 effective load's predictor parts alone. It agrees with the general kernel to rounding (1e-11
-of the forces over a pass) and costs about 0.6 of its step.
+of the forces over a pass) and costs about two thirds of its step.
 
 References
 ----------
@@ -888,7 +888,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
     :data:`CAR_LANES` DOFs (a four-axle car, or any vehicle whose axles share one window) and
     linear supports. Same arguments, the same step and the same results to rounding: the forces
     of a pass agree within about 1e-11 of their size, the contact sweeps in number
-    (tests/test_car.py); about 0.6 of the general kernel's cost per step.
+    (tests/test_car.py); about two thirds of the general kernel's cost per step.
 
     The saving is in how the step is written, not in what it computes: the window's state is in
     one-dimensional arrays (no window index in the node loops), there are no support states and
