@@ -226,10 +226,13 @@ def _pair_blocks(gd, gr, jbr, awin, nbc, nbi, l, Hc, Hon):
 
     ``Hon[a, i]`` is false where that coupling cannot reach the rounding of wheel ``a``'s own
     compliance: within one time step the rail's inertia confines a load's response to a few
-    sleepers (it decays like ``exp(-x (a0 m / 4 EI)^(1/4))``, about ``exp(-5.5 x / m)`` at
-    dt = 1e-4), so between bogies it is below 1e-20. A coupling is dropped when even its
-    largest term, times the largest shape-function sum ``(2 + l)^2``, is below 1e-17 of the
-    wheel's smaller nodal self-compliance (which the wheel's compliance cannot undercut by
+    sleepers (on the continuous beam it decays like ``exp(-x (a0 m / 4 EI)^(1/4))``, about
+    ``exp(-5.5 x / m)`` at dt = 1e-4; the beam elements of a 0.6 m bay, longer than that decay
+    length, give about a decade per bay), so the coupling between a car's two bogies (11.5 bays
+    for the locomotive's inner axles) is about 1e-11 and kept, and beyond about 16 bays it is
+    below the rounding. A coupling is dropped when even its largest term, times the largest
+    shape-function sum ``(2 + l)^2``, is below 1e-17 of the wheel's smaller nodal
+    self-compliance (which the wheel's compliance cannot undercut by
     more than a few per cent within a bay): its share of the free indentation is then below
     1e-17 of the wheel's own term, under the rounding of the sum it enters. The coupling
     through resting supports (tensionless) goes with it: it is a product of two such decaying
