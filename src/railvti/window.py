@@ -306,8 +306,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     block; per block its axles.
     ``options = (tensionless, hist_nodes)``. ``out = (P, zw, hist, position, time)``: arrays the
     kernel fills, of shapes ``(steps + 1, axles)`` twice, ``(steps + 1, len(hist_nodes))`` and
-    ``(steps + 1,)`` twice (allocated by the caller with numpy: a pass's outputs are tens of MB,
-    and numpy maps them in large pages where the kernel's own allocation faults page by page).
+    ``(steps + 1,)`` twice, allocated by the caller (as views of one buffer, which malloc
+    serves from the previous pass's memory: see ``integrator._general_pass``).
 
     Returns ``(P, zw, peak_axle, hist, stats, position, time)``: contact force and wheel
     displacement per step and axle, the peak support force per axle and padded node, the force
@@ -490,9 +490,10 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     Hon = np.zeros((nax, nax), np.bool_)
     stale = True
 
+    rough_step = 1 if rough.shape[0] > 1 else 0  # one row: a smooth rail, the same every step
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
-        nr = n if rough.shape[0] > 1 else 0
+        nr = n * rough_step
         # --- windows follow their leading axle
         for w in range(nwin):
             a = wax0[w]
@@ -1044,9 +1045,10 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
     n_sweeps = 0
     n_gs = 0
 
+    rough_step = 1 if rough.shape[0] > 1 else 0  # one row: a smooth rail, the same every step
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
-        nr = n if rough.shape[0] > 1 else 0
+        nr = n * rough_step
         # --- the window follows the leading axle
         e = int((x - offset[0] - x_nodes0) * inv_l + 1e-12)
         target = e - W - span
