@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 import railvti as rv
 from railvti.config import (ConfigError, EXAMPLE_TOML, builtin_config, contact_period, from_dict, load_config,
                             loads, write_example)
+from railvti.runner import run_output_days
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +95,7 @@ def test_defaults_and_si_conversion(tmp_path):
                 '[settlement]\nlaw = "hettler"\nr = 1e-4\n', tmp_path)
     assert cfg.run.speed == pytest.approx(20.0) and cfg.run.max_increment == pytest.approx(2e-5)
     assert cfg.run.days == (30.0, 60.0) and cfg.run.updates == 5.0
-    np.testing.assert_array_equal(cfg.run.output_days([0, 21]), [0, 30, 60])
+    np.testing.assert_array_equal(run_output_days(cfg.run.days, [0, 21]), [0, 30, 60])
     assert cfg.measurement_load == pytest.approx(1e5) and cfg.smoothing is None
     assert cfg.support_damping == pytest.approx(4e4)
     assert cfg.rail.I == 4e-5 and cfg.rail.A == rv.Rail.rail_b().A and cfg.rail.name == "rail B (modified)"
@@ -118,9 +119,9 @@ def test_settlement_laws_build(tmp_path):
 
 
 def test_output_days_from_a_horizon():
-    from railvti.config import RunConfig
-    np.testing.assert_array_equal(RunConfig(days=100.0).output_days([5, 26, 60, 200]), [0, 21, 55, 100])
-    np.testing.assert_array_equal(RunConfig().output_days([5, 26, 60]), [0, 21, 55])
+    np.testing.assert_array_equal(run_output_days(100.0, [5, 26, 60, 200]), [0, 21, 55, 100])
+    np.testing.assert_array_equal(run_output_days(None, [5, 26, 60]), [0, 21, 55])
+    np.testing.assert_array_equal(run_output_days((21.0, 55.0), [5, 26, 60]), [0, 21, 55])
 
 
 def test_dt_too_large_for_the_contact_dynamics_warns_with_the_reason(example):

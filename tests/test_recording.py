@@ -252,7 +252,7 @@ def _unsynchronised(cfg):
     from dataclasses import replace
 
     sc = cfg.sections[0]
-    return replace(sc, recording_columns=replace(sc.recording_columns, synchronise=False)).read()
+    return replace(sc, recording_columns=tuple({**dict(sc.recording_columns), "synchronise": False}.items())).read()
 
 
 def test_a_section_of_recordings_is_the_geometry_on_the_sleeper_grid(tmp_path):
@@ -371,7 +371,7 @@ def test_init_config_writes_the_recording_example(tmp_path, capsys):
     assert "recording_2017-01-10.csv" in capsys.readouterr().out
     cfg = load_config(tmp_path / "study.toml")
     sc = cfg.sections[0]
-    assert len(sc.recordings) == 10 and sc.recording_columns.position == ("km", "m")
+    assert len(sc.recordings) == 10 and dict(sc.recording_columns)["position"] == ("km", "m")
     head = sc.recording_files()[0].read_text().splitlines()[:3]
     assert head[0] == "km,m,left_mm,right_mm,speed_kmh,flag,event"
     assert float(head[1].split(",")[1]) > float(head[2].split(",")[1])  # descending chainage

@@ -37,17 +37,17 @@ def test_two_layer_block_parsed_with_units(tmp_path):
     cfg = _cfg('model = "two-layer"\nsupports = "tensionless"\npad_stiffness_MN_per_m = 65.0\n'
                'pad_damping_kNs_per_m = 75.0\nsleeper_mass_kg = 125.5\n'
                '[track.usp]\nbedding_modulus_N_per_mm3 = 0.1\nbearing_area_m2 = 0.285\n', tmp_path)
-    tl = cfg.two_layer.two_layer
+    tl = cfg.two_layer
     assert (tl.pad_stiffness, tl.pad_damping, tl.sleeper_mass) == (65e6, 75e3, 125.5)
-    assert cfg.two_layer.usp_stiffness == pytest.approx(28.5e6)
+    assert cfg.usp_stiffness == pytest.approx(28.5e6)
     assert cfg.values["track"]["model"] == "two-layer"
     again = loads(cfg.to_toml(), base_dir=tmp_path)  # every default written back reads the same
-    assert again.two_layer == cfg.two_layer
+    assert again.two_layer == cfg.two_layer and again.usp_stiffness == cfg.usp_stiffness
 
 
 def test_defaults_are_railfe_b70_and_single_layer_unchanged(tmp_path):
     cfg = _cfg('model = "two-layer"\n', tmp_path)
-    assert cfg.two_layer.two_layer == TwoLayer.railfe_b70() and cfg.two_layer.usp_stiffness is None
+    assert cfg.two_layer == TwoLayer.railfe_b70() and cfg.usp_stiffness is None
     plain = _cfg('supports = "linear"\n', tmp_path)
     assert plain.two_layer is None and "model" not in plain.values["track"]
 

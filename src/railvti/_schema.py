@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
+from types import SimpleNamespace
 from typing import Annotated, Any, Literal
 
 from pydantic import AfterValidator, ConfigDict, Field, ValidationError, create_model
@@ -218,6 +220,32 @@ def validate(model, raw, prefix: str, problems: list, warnings: list):
 def dump(obj) -> dict:
     """The values of a table, every default filled in (TOML types: floats, lists)."""
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in obj.model_dump().items()}
+
+
+_UNIT_SUFFIX = re.compile(r"_(kmh|s|mm|m|days|kN|kg|MN_per_m|kNs_per_m)$")
+
+
+class SI(SimpleNamespace):
+    """A table's values in SI, each named as its field without the unit (``speed_kmh`` ->
+    ``speed`` [m/s]), or its ``attr``; read-only."""
+
+    def __setattr__(self, key, value):
+        raise AttributeError(f"{key}: a config is read-only")
+
+    def __hash__(self):
+        return hash(tuple(vars(self).items()))
+
+
+def si(obj, **extra) -> SI:
+    """The values of the table ``obj`` (a validated instance) in SI (:func:`to_si`, lists as
+    tuples), and ``extra`` values; the one conversion of a table's units."""
+    out = {}
+    for key, v in obj:
+        m = meta(type(obj), key)
+        unit = m.get("unit", "")
+        v = to_si(v, unit) if unit in UNITS and finite(v) is not None else tuple(v) if isinstance(v, list) else v
+        out[m.get("attr") or _UNIT_SUFFIX.sub("", key)] = v
+    return SI(**{**out, **extra})
 
 
 def number_fields(model) -> dict:

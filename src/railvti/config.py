@@ -44,7 +44,7 @@ import numpy as np
 import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
-from ._schema import (REQUIRED, UNITS, Refused, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
+from ._schema import (REQUIRED, SI, UNITS, Refused, si, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
                       number_fields, quantity, range_text, show, table, text, to_si, validate)
 from ._store import atomic_write
 from .contact import contact_period as _wheel_contact_period
@@ -55,11 +55,9 @@ from .track import Rail
 from .traffic import Traffic, TrafficClass, TrafficMix
 from .vehicle import Car, Train, Vehicle
 
-__all__ = ["ConfigError", "StudyConfig", "SectionConfig", "RunConfig", "SettlementConfig", "ForecastConfig",
-           "MaintenanceConfig",
-           "VariantConfig", "OutputConfig", "load_config", "loads", "from_dict", "builtin_config",
-           "write_example", "to_si", "UNITS", "EXAMPLE_TOML", "contact_period", "RailIrregularityConfig",
-           "WeldConfig", "PASS_LEAD_IN", "PASS_LEAD_OUT", "TrafficClassConfig", "CAR_PRESETS"]
+__all__ = ["ConfigError", "StudyConfig", "SectionConfig", "SettlementConfig", "VariantConfig", "load_config", "loads",
+           "from_dict", "builtin_config", "write_example", "to_si", "UNITS", "EXAMPLE_TOML", "contact_period",
+           "RailIrregularityConfig", "PASS_LEAD_IN", "PASS_LEAD_OUT", "TrafficClassConfig", "CAR_PRESETS"]
 
 MIN_SLEEPERS = 20
 SECTION_TABLE = "section"
@@ -118,7 +116,7 @@ class SectionConfig:
     data: object = field(default=None, compare=False, repr=False)  # a MeasuredSection given in memory
     rail_irregularity: object = None  # RailIrregularityConfig or None
     recordings: tuple = ()          # ((day, file as written, ISO date or None), ...): recording-car exports
-    recording_columns: object = None  # RecordingColumns of [measurement] (sections of recordings)
+    recording_columns: tuple = ()   # ((keyword, value), ...) of railvti.read_recording_section: [measurement]
     synchronise: bool = False       # [measurement] synchronise = true: align the runs (railvti.synchronise)
 
     @property
@@ -148,40 +146,15 @@ class SectionConfig:
         if self.data is not None:
             return self.data
         if self.recordings:
-            return _read_recording_section(self)
+            from .recording import read_recording_section
+            return read_recording_section(self.recording_files(), [d for d, _, _ in self.recordings], self.spacing,
+                                          name=self.name, interpolate_gaps=self.interpolate_gaps,
+                                          dates=[w for _, _, w in self.recordings], **dict(self.recording_columns))
         from .io import read_measurements
         geo = {d: (self.base_dir / f if not Path(f).is_absolute() else Path(f)) for d, f in self.geometry_files}
         return read_measurements(self.path, self.name, spacing=self.spacing,
                                  interpolate_gaps=self.interpolate_gaps, geometry_files=geo or None,
                                  synchronise=self.synchronise)
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Loop settings, SI: ``speed`` [m/s], ``dt`` [s], ``max_increment`` [m], ``subsection_length`` [m].
-
-    ``days``: ``None`` = the measurement days; a float = horizon (the measurement days up to it and
-    the horizon itself); a tuple = exactly these output days (day 0 is always added).
-    ``updates``: ``"days"``, ``"auto"`` or a number of days.
-    """
-
-    speed: float = 100 / 3.6
-    dt: float = 1e-4
-    days: float | tuple | None = None
-    updates: str | float = "days"
-    max_increment: float = 5e-5
-    subsection_length: float = 200.0
-
-    def output_days(self, measurement_days) -> np.ndarray:
-        """Output days of one section [d] (relative to its first measurement run)."""
-        m = np.asarray(measurement_days, float)
-        m = m - m[0]
-        if self.days is None:
-            return m
-        if isinstance(self.days, tuple):
-            d = np.asarray(self.days, float)
-            return d if d[0] == 0 else np.concatenate([[0.0], d])
-        return np.union1d(m[m <= self.days], [float(self.days)])
 
 
 @dataclass(frozen=True)
@@ -282,15 +255,6 @@ class TrafficClassConfig:
 
 
 @dataclass(frozen=True)
-class OutputConfig:
-    folder: Path
-    folder_text: str = "railvti-output"
-    figures: bool = True
-    report: bool = True
-    markdown: bool = False          # the tables also as Markdown (.md) files
-
-
-@dataclass(frozen=True)
 class StudyConfig:
     """A validated study, SI units. Build with :func:`load_config` or :func:`loads`."""
 
@@ -299,26 +263,27 @@ class StudyConfig:
     sections: tuple
     rail: Rail
     vehicle: Vehicle | None          # None for a traffic mix ([[traffic]])
-    run: RunConfig
+    run: SI                          # [run] in SI (speed [m/s], dt, days, updates, max_increment, ...)
     traffic: Traffic | None          # None for a traffic mix
     settlement: SettlementConfig
     measurement_load: float          # [N]
     smoothing: float | None          # [m]
     support_damping: float           # [N s/m]
     variants: tuple                  # VariantConfig of kind rail/vehicle/s_map (the base excluded)
-    output: OutputConfig
+    output: SI                       # [output]: folder (resolved), folder_text, figures, report, markdown
     base_dir: Path = field(default=Path("."), compare=False)
     source: str = field(default="<string>", compare=False)
     values: dict = field(default_factory=dict, compare=False, repr=False)
     warnings: tuple = field(default=(), compare=False, repr=False)
-    forecast: object = None          # ForecastConfig of [forecast], or None
-    maintenance: object = None       # MaintenanceConfig of [maintenance], or None
+    forecast: SI | None = None       # [forecast] in SI, with its QualityLimits (limits), or None
+    maintenance: SI | None = None    # [maintenance] in SI (residual, offset [m], ramp, ...), or None
     supports: str = "linear"         # the support model of every track ([track] supports)
     geometry_band: tuple | None = None  # [m] wavelength band of the recorded geometry, or None
     traffic_classes: tuple = ()      # TrafficClassConfig of [[traffic]]: a traffic mix (then vehicle and
                                      # traffic are None and run.speed is the highest class speed)
     assumed_stiffness: object = None  # AssumedStiffness of [track] assumed_*, for sections without deflection
-    two_layer: object = None         # TwoLayerConfig of [track] model = "two-layer", or None
+    two_layer: object = None         # railvti.sleeper.TwoLayer of [track] model = "two-layer", or None
+    usp_stiffness: float | None = None  # [N/m] per rail seat of [track.usp] (railvti.sleeper.usp_stiffness)
 
     @property
     def traffic_mix(self) -> TrafficMix | None:
@@ -494,18 +459,6 @@ PASS_LEAD_IN, PASS_LEAD_OUT = LEAD_IN_CLEAR, LEAD_OUT
 
 
 @dataclass(frozen=True)
-class WeldConfig:
-    """Welds of a rail irregularity, SI: ``spacing``, ``depth``, ``length`` [m], ``first`` [m]
-    (chainage of the measurement file, or None: half a spacing after the profile's start)."""
-
-    spacing: float
-    depth: float
-    length: float
-    kind: str = "dip"
-    first: float | None = None
-
-
-@dataclass(frozen=True)
 class RailIrregularityConfig:
     """The rail irregularity of one section: a file, or a spectrum realisation, plus welds (SI).
 
@@ -535,129 +488,19 @@ class RailIrregularityConfig:
         return f"{self.field}.welds"
 
     def build(self, measured, span: float = 0.0, vehicle: str | None = None):
-        """The section's :class:`~railvti.RailIrregularity` in track coordinates, covering the
-        wheel range of a pass of vehicles up to ``span`` [m] from first to last axle
-        (:func:`railvti.integrator.wheel_range`: :data:`PASS_LEAD_IN` + span before the first
-        sleeper to :data:`PASS_LEAD_OUT` + span after the last); ``vehicle`` names the vehicle
-        of that span in messages.
-
-        Raises ValueError (a file that does not cover that range, with the range it needs) or
-        :class:`railvti.io.MeasurementFileError` (a bad file). The plausibility warning of
-        :class:`~railvti.RailIrregularity` is raised once, for the whole profile.
-        """
-        import functools
-        import operator
-        import warnings
-
-        from .rail_irregularity import RailIrregularity
-
-        x0 = float(measured.positions[0])
-        last = x0 + (measured.n_sleepers - 1) * measured.spacing
-        before, after = wheel_range(0.0, span)  # relative to the first and the last sleeper
-        start, end = x0 + before, last + after
-        parts = []
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # judged once, on the sum below
-            if self.path is not None:
-                irr = RailIrregularity.from_file(self.path)
-                if span:
-                    runs = (f"{vehicle or 'the longest vehicle'} is {span:g} m long from its first to its last "
-                            f"axle; its pass runs from {x0 - start:g} m before the first sleeper (the lead-in of "
-                            f"{PASS_LEAD_IN:g} m plus its length) to {end - last:g} m after the last")
-                else:
-                    runs = f"a pass runs from {x0 - start:g} m before its first sleeper to {end - last:g} m after its last"
-                irr.check_covers(start, end, what=f"section {measured.name!r} (position_m {x0:g} to {last:g} m; {runs})")
-                parts.append(irr)
-            elif self.spectrum is not None:
-                parts.append(RailIrregularity.from_spectrum(
-                    start, end, spectrum=self.spectrum, level=self.level, band=self.band,
-                    spacing=self.sample_spacing, rms=self.rms, seed=self.seed))
-            for w in self.welds:
-                parts.append(RailIrregularity.welds(start, end, spacing=w.spacing, depth=w.depth, length=w.length,
-                                                    kind=w.kind, first=w.first, sample_spacing=self.sample_spacing))
-            total = functools.reduce(operator.add, parts)
-        shift = f", shifted by {-x0:g} m to the first sleeper" if x0 else ""
-        return RailIrregularity(total.position - x0 if x0 else total.position, total.elevation,
-                                name=f"{measured.name}: rail irregularity", source=total.source + shift)
-
-
-# --------------------------------------------------------------------------- track model: two layers
-
-
-@dataclass(frozen=True)
-class TwoLayerConfig:
-    """``[track] model = "two-layer"``: the rail pad and sleeper of every track (``two_layer``, a
-    :class:`railvti.sleeper.TwoLayer`) and, optionally, under-sleeper pads ``[track.usp]``
-    (``usp_stiffness`` [N/m] per rail seat, :func:`railvti.sleeper.usp_stiffness`; None without).
-    The layer below the sleeper is fitted to the measurements, USP included: a layer stiffer
-    than the USP alone cannot be, and the study says so."""
-
-    two_layer: object
-    usp_stiffness: float | None = None
+        """The section's :class:`~railvti.RailIrregularity` in track coordinates
+        (:func:`railvti.rail_irregularity.section_rail_irregularity`)."""
+        from .rail_irregularity import section_rail_irregularity
+        spectrum = None if self.spectrum is None else dict(spectrum=self.spectrum, level=self.level, band=self.band,
+                                                             rms=self.rms, seed=self.seed)
+        return section_rail_irregularity(measured, span, file=self.path, spectrum=spectrum, vehicle=vehicle,
+                                         welds=[vars(w) for w in self.welds], sample_spacing=self.sample_spacing)
 
 
 # --------------------------------------------------------------------------- forecast, maintenance
 
 _LIMIT_KEYS = {f"{lv}_{ix}_mm": (lv, ix) for lv in ("alert", "intervention", "immediate_action")
                for ix in ("sigma", "peak")}
-
-
-@dataclass(frozen=True)
-class ForecastConfig:
-    """``[forecast]``, SI: ``years`` of 365.25 d, output every ``output_interval`` [d], the
-    :class:`railvti.limits.QualityLimits` [m], and the Monte Carlo band (``band_realisations``
-    0: none; ``band_relative_std`` None: the calibration's ``s_std / s``); ``stop_when_invalid``:
-    end each section's run where it leaves its model's range (:func:`railvti.simulate`);
-    ``limit_set``: the shipped limits the speed class selects ("en13848_5" or "trafikverket")."""
-
-    years: float
-    output_interval: float
-    limits: object
-    band_realisations: int = 0
-    band_seed: int = 1
-    band_percentiles: tuple = (5.0, 95.0)
-    band_relative_std: float | None = None
-    band_settlement_cov: float = 0.0
-    band_correlation_length: float = 0.0
-    extrapolate: bool = False
-    allow_ill_posed_calibration: bool = False  # an intervention plan on a calibration flagged ill-posed
-    stop_when_invalid: bool = False
-    limit_set: str = "en13848_5"
-
-    @property
-    def horizon(self) -> float:
-        """Horizon [d]."""
-        return self.years * 365.25
-
-    def output_days(self, measurement_days) -> np.ndarray:
-        """Output days [d]: every ``output_interval`` up to the horizon, the horizon and the
-        measurement days within it."""
-        m = np.asarray(measurement_days, float)
-        m = m - m[0]
-        H = self.horizon
-        return np.union1d(np.union1d(np.arange(0.0, H, self.output_interval), [H]), m[m <= H])
-
-
-@dataclass(frozen=True)
-class MaintenanceConfig:
-    """``[maintenance]``, SI: planned ``tamping_days`` [d], ``automatic`` tamping at the
-    intervention limit, ``strategy``, and the post-tamping model ``residual`` [-], ``offset``
-    [m], ``ramp`` [m] (:class:`railvti.maintenance.PostTamping`)."""
-
-    residual: float
-    offset: float = 0.0
-    ramp: float = 10.0
-    tamping_days: tuple = ()
-    automatic: bool = True
-    strategy: str = "subsection"
-
-    def build(self, limits, subsection_length: float):
-        """The :class:`railvti.maintenance.Maintenance` plan."""
-        from .maintenance import Maintenance, PostTamping
-        return Maintenance(PostTamping(self.residual, self.offset, self.ramp), tamping_days=self.tamping_days,
-                           limits=limits, automatic=self.automatic, strategy=self.strategy,
-                           subsection_length=subsection_length)
-
 
 
 # --------------------------------------------------------------------------- sections of recording-car exports
@@ -668,20 +511,6 @@ class MaintenanceConfig:
 _RECORDING_KEYS = ("position_columns", "level_column", "rail_columns")
 #: the examples of :func:`write_example` (``railvti init-config --example``)
 EXAMPLES = ("paper", "recording")
-
-
-@dataclass(frozen=True)
-class RecordingColumns:
-    """How the exports of a section of recordings are read (``[measurement]``, see
-    :func:`railvti.read_recording`): ``position`` a column name or a (km, m) pair, ``level`` a
-    column name or ``"mean"`` of ``rails`` (left, right); ``synchronise`` the runs."""
-
-    position: object = "position_m"
-    level: str = "geometry_mm"
-    rails: tuple | None = None
-    synchronise: bool = True
-
-
 
 
 # --------------------------------------------------------------------------- field checks of their own form
@@ -993,7 +822,7 @@ MAINTENANCE = table(
                     doc="or \"section\": the whole section at once"),
     residual=number(REQUIRED, "1", 0.0, 1.0, doc="after tamping: sigma_after = residual_offset_mm + residual * "
                                                  "sigma_before, (0, 1];"),
-    residual_offset_mm=quantity("tamping_offset", "mm", 0.0, doc="these are your track's and tamping machine's: "
+    residual_offset_mm=quantity("tamping_offset", "mm", 0.0, attr="offset", doc="these are your track's and tamping machine's: "
                                                                  "there is no default"),
     ramp_m=number(10.0, "m", 0.0, 200.0, lo_incl=True, doc="length of the run-in between a tamped and an untamped "
                                                            "sub-section"))
@@ -1280,8 +1109,7 @@ def _run(ck: _Checker, t, vehicle, classes=None):
         if vehicle is not None:
             _dt_warnings(ck, r.dt_s, vehicle, speed)
     days = None if r.days == "measurements" else tuple(r.days) if isinstance(r.days, list) else r.days
-    return RunConfig(speed=to_si(speed, "km/h"), dt=r.dt_s, days=days, updates=r.updates,
-                     max_increment=to_si(r.max_increment_mm, "mm"), subsection_length=r.subsection_length_m), vals
+    return si(r, speed=to_si(speed, "km/h"), days=days), vals
 
 
 def _s_given(unit, lo, hi):
@@ -1392,8 +1220,7 @@ def _welds(ck: _Checker, raw, prefix) -> tuple[tuple, list]:
             ck.error(f"{p}.length_m", f"{p}.length_m = {c.length_m:g} m: longer than {p}.spacing_m = "
                                       f"{c.spacing_m:g} m (the bumps of neighbouring welds would overlap)")
             continue
-        out.append(WeldConfig(spacing=c.spacing_m, depth=to_si(c.depth_mm, "mm"), length=c.length_m, kind=c.kind,
-                              first=c.first_m))
+        out.append(si(c))
         vals.append(dump(c))
     return tuple(out), vals
 
@@ -1524,13 +1351,12 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
                      f"measurement.level_column = \"mean\" only (level_column = {show(meas.level_column)} names one "
                      "column)")
         else:
-            pos = meas.position_columns or "position_m"
-            columns = RecordingColumns(position=tuple(pos) if isinstance(pos, list) else pos,
-                                       level=meas.level_column or "geometry_mm",
-                                       rails=None if meas.rail_columns is None else tuple(meas.rail_columns),
-                                       synchronise=meas.synchronise is not False)
+            pos, rails = meas.position_columns or "position_m", meas.rail_columns
+            columns = (("position", tuple(pos) if isinstance(pos, list) else pos),
+                       ("level", meas.level_column or "geometry_mm"), ("rails", rails and tuple(rails)),
+                       ("synchronise", meas.synchronise is not False))
     sections, sec_vals = (_sections(ck, doc, base_dir, columns) if data is None else _memory_sections(ck, doc, data))
-    damping, supports, assumed, two_layer, track_v = _track(ck, ck.table(doc, "track"))
+    damping, supports, assumed, (two_layer, usp), track_v = _track(ck, ck.table(doc, "track"))
     sections, irr_v = _section_rail_irregularities(ck, doc, doc.get(SECTION_TABLE) if data is None else None,
                                                    sections, sec_vals, base_dir)
     # [measurement] synchronise: given, it applies to every section read from files (a table's runs
@@ -1595,19 +1421,19 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
                        measurement_load=to_si(meas.load_kN, "kN"),
                        smoothing=None if meas.smoothing_m is False else meas.smoothing_m,
                        support_damping=to_si(damping, "kN s/m"), variants=vcfg,
-                       output=OutputConfig(folder=_path(base_dir, out.folder), folder_text=out.folder,
-                                           figures=out.figures, report=out.report, markdown=out.markdown),
+                       output=si(out, folder=_path(base_dir, out.folder), folder_text=out.folder),
                        base_dir=base_dir, source=source, values=values, warnings=tuple(ck.warnings),
                        forecast=forecast, maintenance=maintenance, supports=supports,
                        geometry_band=None if band is False else tuple(band), traffic_classes=classes,
-                       assumed_stiffness=assumed, two_layer=two_layer)
+                       assumed_stiffness=assumed, two_layer=two_layer, usp_stiffness=usp)
 
 
 def _track(ck: _Checker, t):
-    """``[track]``: ``(support damping [kN s/m], supports, AssumedStiffness, TwoLayerConfig, values)``."""
+    """``[track]``: ``(support damping [kN s/m], supports, AssumedStiffness, (TwoLayer, USP stiffness
+    [N/m]), values)``."""
     tr = ck.check(TRACK, t, "track")
     if tr is None:
-        return None, None, None, None, {}
+        return None, None, None, (None, None), {}
     v = dump(tr)
     vals = {k: v[k] for k in ("support_damping_kNs_per_m", "supports")}
     return tr.support_damping_kNs_per_m, tr.supports, _assumed_stiffness(ck, t, tr, v, vals), \
@@ -1648,7 +1474,7 @@ def _two_layer(ck: _Checker, t, tr, v, vals):
     if tr.model == "single-layer":
         if extra:
             ck.error(f"track.{extra[0]}", f"track.{extra[0]}: only with track.model = 'two-layer'")
-        return None
+        return None, None
     usp = None
     if tr.usp is not None:
         if not isinstance(tr.usp, dict):
@@ -1658,9 +1484,8 @@ def _two_layer(ck: _Checker, t, tr, v, vals):
             u = ck.check(USP, tr.usp, "track.usp")
             usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
     vals.update({k: v[k] for k in _TWO_LAYER if v[k] is not None})
-    tl = TwoLayer(pad_stiffness=to_si(tr.pad_stiffness_MN_per_m, "MN/m"),
-                  pad_damping=to_si(tr.pad_damping_kNs_per_m, "kN s/m"), sleeper_mass=tr.sleeper_mass_kg)
-    return TwoLayerConfig(tl, usp)
+    layers = si(tr)
+    return TwoLayer(layers.pad_stiffness, layers.pad_damping, layers.sleeper_mass), usp
 
 
 def _limits(ck: _Checker, f, run):
@@ -1706,7 +1531,7 @@ def _limits(ck: _Checker, f, run):
 
 
 def _forecast_tables(ck: _Checker, doc, run):
-    """``(ForecastConfig or None, MaintenanceConfig or None, values)`` of [forecast] and [maintenance]."""
+    """``(forecast or None, maintenance or None, values)`` of [forecast] and [maintenance], in SI."""
     if "forecast" not in doc:
         if "maintenance" in doc:
             ck.error("maintenance", "[maintenance] needs a [forecast] table (e.g. [forecast] years = 20): tamping "
@@ -1722,13 +1547,7 @@ def _forecast_tables(ck: _Checker, doc, run):
                                                "at least 2 realisations")
     limits = None if f is None else _limits(ck, f, run)
     if limits is not None and f.band_realisations != 1:
-        fc = ForecastConfig(years=f.years, output_interval=f.output_interval_days, limits=limits,
-                            band_realisations=int(f.band_realisations), band_seed=int(f.band_seed),
-                            band_percentiles=tuple(f.band_percentiles), band_relative_std=f.band_relative_std,
-                            band_settlement_cov=f.band_settlement_cov,
-                            band_correlation_length=f.band_correlation_length_m, extrapolate=f.extrapolate,
-                            stop_when_invalid=f.stop_when_invalid, limit_set=f.limit_set,
-                            allow_ill_posed_calibration=f.allow_ill_posed_calibration)
+        fc = si(f, limits=limits, band_realisations=int(f.band_realisations), band_seed=int(f.band_seed))
     if "maintenance" not in doc:
         return fc, mc, vals
     n0 = len(ck.problems)
@@ -1762,8 +1581,7 @@ def _forecast_tables(ck: _Checker, doc, run):
         ck.error("maintenance.strategy", "maintenance.strategy = 'subsection' with tamping_days tamps the "
                                          "sub-sections at or above the alert limit; there is no alert limit")
     vals["maintenance"] = {**dump(m), "tamping_days": tdays}
-    mc = MaintenanceConfig(residual=m.residual, offset=to_si(m.residual_offset_mm, "mm"), ramp=m.ramp_m,
-                           tamping_days=tuple(tdays), automatic=m.automatic, strategy=m.strategy)
+    mc = si(m, tamping_days=tuple(tdays))
     return fc, mc, vals
 
 
@@ -2100,57 +1918,6 @@ def write_example(path="study.toml", force: bool = False, example: str = "paper"
     written.insert(0, atomic_write(path, text))
     return written
 
-
-
-def _read_recording_section(sc: SectionConfig):
-    """The :class:`railvti.io.MeasuredSection` of a section of recordings: each export read
-    (:func:`railvti.read_recording`), the runs synchronised with the first
-    (:func:`railvti.synchronise`), each brought onto the sleeper grid without aliasing
-    (:func:`railvti.recording.to_sleeper_grid`) over the stretch all runs cover. No deflection:
-    the track needs ``[track] assumed_*``."""
-    from .io import MeasuredSection, MeasurementFileError
-    from .recording import read_recording, to_sleeper_grid
-
-    cols = sc.recording_columns
-    files = sc.recording_files()
-    recs = [read_recording(path, position=cols.position, level=cols.level, rails=cols.rails, day=day, name=path.name)
-            for (day, _, _), path in zip(sc.recordings, files)]
-    report = None
-    where = f"recordings of section {sc.name!r} ({', '.join(str(f) for f in files)})"
-    if cols.synchronise and len(recs) > 1:
-        from .synchronisation import synchronise
-
-        try:
-            recs, report = synchronise(recs, reference=0)
-        except ValueError as exc:
-            raise MeasurementFileError(f"{where}: {exc}") from None
-    ends = []
-    for r in recs:
-        x = r.position[np.isfinite(r.level)]
-        ends.append((float(x[0]), float(x[-1])))
-    start, stop = max(a for a, _ in ends), min(b for _, b in ends)
-    if stop - start < sc.spacing:
-        raise MeasurementFileError(f"{where}: the runs do not overlap (they cover "
-                                   + ", ".join(f"{a:.6g}-{b:.6g} m" for a, b in ends)
-                                   + "); give runs of the same stretch of track")
-    levels, gaps = [], []
-    for r, f in zip(recs, files):
-        try:
-            grid, z, g = to_sleeper_grid(r, sc.spacing, start=start, stop=stop, interpolate_gaps=sc.interpolate_gaps)
-        except ValueError as exc:
-            raise MeasurementFileError(f"{f}: {exc}") from None
-        levels.append(z)
-        gaps += g
-    meta = {"source": where, "format": "recordings", "spacing_m": float(sc.spacing), "interpolated": True,
-            "gaps": gaps, "rows": int(sum(r.position.size for r in recs)),
-            "geometry_sources": [str(f) for f in files],
-            "dates": [w for _, _, w in sc.recordings], "synchronised": report is not None,
-            "recordings": [r.metadata for r in recs]}
-    if report is not None:
-        meta["synchronisation"] = report
-    return MeasuredSection(name=sc.name, positions=grid, deflection=None,
-                           days=np.array([d for d, _, _ in sc.recordings], float), geometry=np.array(levels),
-                           metadata=meta)
 
 
 def _recording_example() -> str:

@@ -34,7 +34,7 @@ from .irregularity import GERMAN_PARAMETERS, german_psd, profile_from_psd, sato_
 from .quality import d1_bandpass
 
 __all__ = ["RailIrregularity", "SHORT_WAVE_BAND", "RMS_BANDS", "PLAUSIBLE_RMS_MAX", "DEFAULT_SAMPLE_SPACING",
-           "COVERAGE_TOLERANCE"]
+           "COVERAGE_TOLERANCE", "section_rail_irregularity"]
 
 #: Wavelength band of the short-wave rail irregularity [m] (wheel-on-track resonance at 0.5-1 m).
 SHORT_WAVE_BAND = (0.1, 3.0)
@@ -714,3 +714,77 @@ def _short_wave_spectrum(spectrum, level):
         a = check_positive("level", level, unit="m^2 (rad/m)^2")
         return (lambda w: sato_psd(w, a)), f"sato-A{a:g}", " (Sato 1977, coefficient given by the user)"
     raise ValueError(f"spectrum = {spectrum!r}: must be 'german', 'sato' or a callable S(omega)")
+
+
+def section_rail_irregularity(measured, span: float = 0.0, *, file=None, spectrum: dict | None = None, welds=(),
+                              sample_spacing: float = DEFAULT_SAMPLE_SPACING, vehicle: str | None = None):
+    """The rail irregularity of a measured section, in its track's coordinates (0 = first sleeper).
+
+    The sum of a measured profile (``file``) or a spectrum realisation (``spectrum``) and weld
+    families (``welds``), covering the wheel range of a pass of vehicles up to ``span`` from
+    their first to their last axle (:func:`railvti.integrator.wheel_range`: 30 m + span before
+    the first sleeper to 6 m + span after the last).
+
+    Parameters
+    ----------
+    measured : railvti.io.MeasuredSection
+        The section; a file's positions are in the chainage of its measurement file.
+    span : float
+        Longest first-to-last axle distance of the vehicles [m].
+    file : path, optional
+        A measured profile (:meth:`RailIrregularity.from_file`), which must cover the range.
+    spectrum : dict, optional
+        The keywords of :meth:`RailIrregularity.from_spectrum` but the range and ``spacing``.
+    welds : sequence of dict
+        The keywords of :meth:`RailIrregularity.welds` but the range and ``sample_spacing``;
+        ``first`` in the chainage of the measurement file.
+    sample_spacing : float
+        Sample spacing of the generated parts [m].
+    vehicle : str, optional
+        The name of the vehicle of ``span``, for messages.
+
+    Returns
+    -------
+    RailIrregularity
+        Judged once for plausibility (a RuntimeWarning), as a whole.
+
+    Raises
+    ------
+    ValueError
+        A file that does not cover the range (naming the range it needs);
+        :class:`railvti.io.MeasurementFileError` for a bad file.
+
+    References
+    ----------
+    .. [1] docs/theory.md "Rail irregularity".
+    """
+    import functools
+    import operator
+
+    from .integrator import LEAD_IN_CLEAR, wheel_range
+
+    x0 = float(measured.positions[0])
+    last = x0 + (measured.n_sleepers - 1) * measured.spacing
+    before, after = wheel_range(0.0, span)  # relative to the first and the last sleeper
+    start, end = x0 + before, last + after
+    parts = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # judged once, on the sum below
+        if file is not None:
+            irr = RailIrregularity.from_file(file)
+            if span:
+                runs = (f"{vehicle or 'the longest vehicle'} is {span:g} m long from its first to its last axle; "
+                        f"its pass runs from {x0 - start:g} m before the first sleeper (the lead-in of "
+                        f"{LEAD_IN_CLEAR:g} m plus its length) to {end - last:g} m after the last")
+            else:
+                runs = f"a pass runs from {x0 - start:g} m before its first sleeper to {end - last:g} m after its last"
+            irr.check_covers(start, end, what=f"section {measured.name!r} (position_m {x0:g} to {last:g} m; {runs})")
+            parts.append(irr)
+        elif spectrum is not None:
+            parts.append(RailIrregularity.from_spectrum(start, end, spacing=sample_spacing, **spectrum))
+        for w in welds:
+            parts.append(RailIrregularity.welds(start, end, sample_spacing=sample_spacing, **w))
+        total = functools.reduce(operator.add, parts)
+    shift = f", shifted by {-x0:g} m to the first sleeper" if x0 else ""
+    return RailIrregularity(total.position - x0 if x0 else total.position, total.elevation,
+                            name=f"{measured.name}: rail irregularity", source=total.source + shift)

@@ -467,3 +467,87 @@ def to_sleeper_grid(recording: Recording, spacing: float, *, start: float | None
             gaps.append((before, after))
     out[missing] = np.interp(grid[missing], xf, z[finite])
     return grid, out, gaps
+
+
+def read_recording_section(files, days, spacing: float, *, name: str, position="position_m", level="geometry_mm",
+                           rails=None, synchronise: bool = True, interpolate_gaps: bool = False, dates=None):
+    """A measured section from the exports of its recording-car runs, on the sleeper grid.
+
+    Each export is read (:func:`read_recording`), the runs are aligned with the first
+    (:func:`railvti.synchronise`, if ``synchronise`` and there are several) and each is brought
+    onto the grid ``start + i * spacing`` without aliasing (:func:`to_sleeper_grid`), over the
+    stretch that every run covers.
+
+    Parameters
+    ----------
+    files : sequence of path
+        One export per run.
+    days : sequence of float
+        Day of each run [d], day 0 the first.
+    spacing : float
+        Sleeper spacing [m].
+    name : str
+        Name of the section.
+    position, level, rails
+        The columns of the exports, as in :func:`read_recording`.
+    synchronise, interpolate_gaps : bool
+        Align the runs; bridge gaps longer than 1.5 spacings (:func:`to_sleeper_grid`).
+    dates : sequence of str, optional
+        The ISO date of each run, for the metadata.
+
+    Returns
+    -------
+    railvti.io.MeasuredSection
+        Without deflection (the track needs an assumed stiffness); ``metadata`` lists the
+        sources, dates, gaps and the synchronisation report.
+
+    Raises
+    ------
+    railvti.io.MeasurementFileError
+        A bad export, runs that do not overlap or cannot be synchronised, or a gap not allowed,
+        naming the files.
+
+    References
+    ----------
+    .. [1] docs/theory.md "Recording-car exports"; docs/user-guide.md "Recording-car exports".
+    """
+    from .io import MeasuredSection, MeasurementFileError
+
+    files = [Path(f) for f in files]
+    recs = [read_recording(f, position=position, level=level, rails=rails, day=d, name=f.name)
+            for d, f in zip(days, files)]
+    report = None
+    where = f"recordings of section {name!r} ({', '.join(str(f) for f in files)})"
+    if synchronise and len(recs) > 1:
+        from .synchronisation import synchronise as align
+
+        try:
+            recs, report = align(recs, reference=0)
+        except ValueError as exc:
+            raise MeasurementFileError(f"{where}: {exc}") from None
+    ends = []
+    for r in recs:
+        x = r.position[np.isfinite(r.level)]
+        ends.append((float(x[0]), float(x[-1])))
+    start, stop = max(a for a, _ in ends), min(b for _, b in ends)
+    if stop - start < spacing:
+        raise MeasurementFileError(f"{where}: the runs do not overlap (they cover "
+                                   + ", ".join(f"{a:.6g}-{b:.6g} m" for a, b in ends)
+                                   + "); give runs of the same stretch of track")
+    levels, gaps = [], []
+    for r, f in zip(recs, files):
+        try:
+            grid, z, g = to_sleeper_grid(r, spacing, start=start, stop=stop, interpolate_gaps=interpolate_gaps)
+        except ValueError as exc:
+            raise MeasurementFileError(f"{f}: {exc}") from None
+        levels.append(z)
+        gaps += g
+    meta = {"source": where, "format": "recordings", "spacing_m": float(spacing), "interpolated": True,
+            "gaps": gaps, "rows": int(sum(r.position.size for r in recs)),
+            "geometry_sources": [str(f) for f in files],
+            "dates": list(dates) if dates is not None else [None] * len(files), "synchronised": report is not None,
+            "recordings": [r.metadata for r in recs]}
+    if report is not None:
+        meta["synchronisation"] = report
+    return MeasuredSection(name=name, positions=grid, deflection=None, days=np.array(days, float),
+                           geometry=np.array(levels), metadata=meta)

@@ -154,7 +154,7 @@ def build_track(cfg: StudyConfig, measured, variant, rail_irregularity=None):
                                 cfg.measurement_load, cfg.support_damping, datum="mean-free",
                                 smoothing=cfg.smoothing, supports=cfg.supports,
                                 assumed_stiffness=cfg.assumed_stiffness if measured.deflection is None else None,
-                                two_layer=None if cfg.two_layer is None else cfg.two_layer.two_layer)
+                                two_layer=cfg.two_layer)
         _check_usp(cfg, measured, track)
     except ValueError as exc:
         if cfg.supports == "linear":
@@ -169,7 +169,7 @@ def build_track(cfg: StudyConfig, measured, variant, rail_irregularity=None):
 def _check_usp(cfg, measured, track):
     """With ``[track.usp]``: the fitted layer below the sleeper holds the USP in series, so it
     must be softer than the USP alone (:mod:`railvti.sleeper`)."""
-    usp = None if cfg.two_layer is None else cfg.two_layer.usp_stiffness
+    usp = cfg.usp_stiffness
     if usp is not None and np.max(track.stiffness) >= usp:
         i = int(np.argmax(track.stiffness))
         raise StudyError(f"track.usp: section {measured.name!r}, sleeper {i}: the measured deflection needs a "
@@ -305,17 +305,41 @@ def _batch_dataset(task: SectionTask) -> xr.Dataset:
 
 # --------------------------------------------------------------------------- forecast
 def output_days(cfg: StudyConfig, measured) -> np.ndarray:
-    """Output days of a section [d]: the forecast's (``[forecast]``) or the run's."""
-    if cfg.forecast is not None:
-        return cfg.forecast.output_days(measured.days)
-    return cfg.run.output_days(measured.days)
+    """Output days of a section [d], relative to its first run: with ``[forecast]`` every
+    ``output_interval_days`` up to the horizon (years of 365.25 d), the horizon and the
+    measurement days within it; else those of ``run.days`` (:func:`run_output_days`)."""
+    fc = cfg.forecast
+    if fc is None:
+        return run_output_days(cfg.run.days, measured.days)
+    m = np.asarray(measured.days, float) - measured.days[0]
+    horizon = fc.years * 365.25
+    return np.union1d(np.union1d(np.arange(0.0, horizon, fc.output_interval), [horizon]), m[m <= horizon])
+
+
+def run_output_days(days, measurement_days) -> np.ndarray:
+    """The output days [d] of ``run.days`` (SI: None, a number or a tuple) for measurements on
+    ``measurement_days``, relative to the first: the measurement days (None), those up to a
+    horizon and the horizon (a number), or exactly the days given, day 0 added (a tuple)."""
+    m = np.asarray(measurement_days, float)
+    m = m - m[0]
+    if days is None:
+        return m
+    if isinstance(days, tuple):
+        d = np.asarray(days, float)
+        return d if d[0] == 0 else np.concatenate([[0.0], d])
+    return np.union1d(m[m <= days], [float(days)])
 
 
 def maintenance_plan(cfg: StudyConfig):
-    """The :class:`railvti.maintenance.Maintenance` of ``[maintenance]``, or None."""
-    if cfg.maintenance is None:
+    """The :class:`railvti.maintenance.Maintenance` of ``[maintenance]`` (post-tamping model
+    :class:`railvti.maintenance.PostTamping`), or None."""
+    from .maintenance import Maintenance, PostTamping
+    m = cfg.maintenance
+    if m is None:
         return None
-    return cfg.maintenance.build(cfg.forecast.limits, cfg.run.subsection_length)
+    return Maintenance(PostTamping(m.residual, m.offset, m.ramp), tamping_days=m.tamping_days,
+                       limits=cfg.forecast.limits, automatic=m.automatic, strategy=m.strategy,
+                       subsection_length=cfg.run.subsection_length)
 
 
 def _with_d1_quality(cfg: StudyConfig, res: SectionResult) -> SectionResult:
@@ -764,7 +788,7 @@ def _write_outputs(result: StudyResult, out: Path):
 def _warn_intervals(cfg, sections, warn):
     if cfg.run.updates != "days":
         return
-    longest = max(float(np.max(np.diff(cfg.run.output_days(sec.days)), initial=0)) for sec in sections)
+    longest = max(float(np.max(np.diff(run_output_days(cfg.run.days, sec.days)), initial=0)) for sec in sections)
     if longest > 60:
         warn(f"run.updates = 'days': one settlement update per output interval, and the longest interval is "
              f"{longest:g} days; such long explicit updates are inaccurate (intervals past the stability bound "
