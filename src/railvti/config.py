@@ -776,6 +776,8 @@ _COMPONENT = dict(preset=custom(None, _any, "a preset name"), name=text())
 RAIL_TABLE = table("rail", **_COMPONENT, **_RAIL)
 VEHICLE_TABLE = table("vehicle", **_COMPONENT, **_VEHICLE)
 CAR_TABLE = table("car", **_COMPONENT, **_CAR)
+_PRESETS = {"rail": (RAIL_PRESETS, RAIL_TABLE, Rail), "vehicle": (VEHICLE_PRESETS, VEHICLE_TABLE, Vehicle),
+            "car": (CAR_PRESETS, CAR_TABLE, Car)}
 TRAFFIC_CLASS = table(
     "traffic_class", name=text(), vehicle=custom(None, _any, "a preset or a table", doc=(
         "one vehicle: a preset, or a table of a preset and the parameters it changes (those of [vehicle] for a 1/8 "
@@ -841,6 +843,29 @@ class _Checker:
     def error(self, fld, msg):
         self.problems.append((fld, msg))
 
+    def bad(self, fld, value, text):
+        """A problem of field ``fld`` with ``value``: "fld = value: text"."""
+        self.problems.append((fld, f"{fld} = {show(value)}: {text}"))
+
+    def say(self, fld, text):
+        """A problem of field ``fld``: "fld: text"."""
+        self.problems.append((fld, f"{fld}: {text}"))
+
+    def unique(self, seen: dict, name: str, fld: str, label: str, text: str) -> bool:
+        """``name`` (at ``label``) differs, as a file name, from those ``seen``; ``text.format(label
+        of the other)`` says so otherwise."""
+        other = seen.setdefault(slugify(name), label)
+        if other != label:
+            self.bad(fld, name, text.format(other))
+        return other == label
+
+    def file(self, fld, base_dir: Path, file: str, shown: str | None = None) -> Path:
+        """The path of ``file``; noted if it is not a file."""
+        path = _path(base_dir, file)
+        if not _is_file(path):
+            self.error(fld, f"{shown or fld} = {file!r}: file not found ({path})")
+        return path
+
     def unknown(self, table: dict, prefix: str, allowed, what="key"):
         for key in table:
             if key not in allowed:
@@ -872,26 +897,23 @@ def _path(base_dir: Path, file: str) -> Path:
     return Path(file) if Path(file).is_absolute() else base_dir / file
 
 
-def _component(ck: _Checker, t, prefix, kind, presets, model, default, cls):
+def _component(ck: _Checker, t, prefix, kind, default=None):
     """(Rail, Vehicle or Car, normalised values) from a preset name or a table like [rail]/[vehicle]."""
-    if isinstance(t, str):
-        t = {"preset": t}
+    presets, model, cls = _PRESETS[kind]
+    t = {"preset": t} if isinstance(t, str) else t
     if not isinstance(t, dict):
-        ck.error(prefix, f"{prefix} = {show(t)}: must be a {kind} preset name or a table")
+        ck.bad(prefix, t, f"must be a {kind} preset name or a table")
         return None, None
     preset = t.get("preset", default)
-    base = None
-    if not isinstance(preset, str) or _choice_key(preset) not in presets:
-        names = [v[0] for v in presets.values()]
-        ck.error(f"{prefix}.preset", f"{prefix}.preset = {show(preset)}: unknown {kind}; allowed: "
-                                     f"{', '.join(repr(n) for n in names)}" + hint(preset, names))
-    else:
-        label, make = presets[_choice_key(preset)]
-        base = make()
+    known = isinstance(preset, str) and _choice_key(preset) in presets
+    if not known:
+        ck.bad(f"{prefix}.preset", preset, f"unknown {kind}; allowed: {_presets_text(presets)}"
+               + hint(preset, [v[0] for v in presets.values()]))
     given = ck.check(model, t, prefix)
-    if base is None or given is None:
+    if not known or given is None:
         return None, None
-    fields = number_fields(model)
+    label, make = presets[_choice_key(preset)]
+    base, fields = make(), number_fields(model)
     kw = {a: to_si(getattr(given, k), u) for k, (a, u) in fields.items() if getattr(given, k) is not None}
     merged = {**{a: getattr(base, a) for a, _ in fields.values()}, **kw}
     if cls is Car and not _car_geometry_ok(ck, prefix, merged):
@@ -899,7 +921,7 @@ def _component(ck: _Checker, t, prefix, kind, presets, model, default, cls):
     try:
         obj = cls(**merged, name=given.name or (base.name if not kw else f"{base.name} (modified)"))
     except ValueError as exc:
-        ck.error(prefix, f"{prefix}: {exc}")
+        ck.say(prefix, exc)
         return None, None
     return obj, {"preset": label, "name": obj.name, **{k: getattr(obj, a) / UNITS[u] for k, (a, u) in fields.items()}}
 
@@ -931,96 +953,85 @@ def _class_vehicle(ck: _Checker, item, prefix: str, cars_only: bool = False):
     allowed = (f"the four-axle cars {_presets_text(CAR_PRESETS)}" if cars_only else
                f"the 1/8 cars {_presets_text(VEHICLE_PRESETS)} or the four-axle cars {_presets_text(CAR_PRESETS)}")
     if not isinstance(t, dict):
-        ck.error(prefix, f"{prefix} = {show(item)}: must be a preset name ({allowed}) or a table with preset = ... "
-                         "and the parameters it changes")
+        ck.bad(prefix, item, f"must be a preset name ({allowed}) or a table with preset = ... and the parameters "
+                             "it changes")
         return None, None
     if "preset" not in t:
         ck.error(f"{prefix}.preset", f"{prefix}.preset is required: the preset that the parameters of the table "
                                      f"change ({allowed})")
         return None, None
     key = _choice_key(t["preset"]) if isinstance(t["preset"], str) else None
-    if key in CAR_PRESETS:
-        return _component(ck, t, prefix, "car", CAR_PRESETS, CAR_TABLE, None, Car)
-    if key in VEHICLE_PRESETS and not cars_only:
-        return _component(ck, t, prefix, "vehicle", VEHICLE_PRESETS, VEHICLE_TABLE, None, Vehicle)
-    if key in VEHICLE_PRESETS:
-        ck.error(f"{prefix}.preset", f"{prefix}.preset = {show(t['preset'])}: a 1/8 car has one axle and cannot be "
-                                     f"coupled into a train; the cars of a train are {allowed}")
-        return None, None
+    kind = "car" if key in CAR_PRESETS else "vehicle" if key in VEHICLE_PRESETS else None
+    if kind == "car" or kind == "vehicle" and not cars_only:
+        return _component(ck, t, prefix, kind)
     names = [v[0] for v in CAR_PRESETS.values()] + ([] if cars_only else [v[0] for v in VEHICLE_PRESETS.values()])
-    ck.error(f"{prefix}.preset", f"{prefix}.preset = {show(t['preset'])}: unknown vehicle; allowed: {allowed}"
-             + hint(t["preset"], names))
+    ck.bad(f"{prefix}.preset", t["preset"], "a 1/8 car has one axle and cannot be coupled into a train; the cars "
+           f"of a train are {allowed}" if kind else f"unknown vehicle; allowed: {allowed}" + hint(t["preset"], names))
     return None, None
 
 
 def _traffic_classes(ck: _Checker, raw) -> tuple[tuple, list]:
     """``[[traffic]]``: the classes of a traffic mix (TrafficClassConfig) and their values."""
     if not raw or not all(isinstance(t, dict) for t in raw):
-        ck.error("traffic", f"traffic = {show(raw)}: a traffic mix is one or more [[traffic]] tables (name, vehicle "
-                            "or cars, speed_kmh, trains_per_day or mgt_per_day)")
+        ck.bad("traffic", raw, "a traffic mix is one or more [[traffic]] tables (name, vehicle or cars, speed_kmh, "
+                               "trains_per_day or mgt_per_day)")
         return (), []
     out, vals, names = [], [], {}
     for i, t in enumerate(raw):
-        p = f"traffic[{i}]"
-        n0 = len(ck.problems)
+        p, n0 = f"traffic[{i}]", len(ck.problems)
         c = ck.check(TRAFFIC_CLASS, t, p)
-        v, cars, fields, train = {}, [], [], "cars" in t
-        if ("vehicle" in t) == ("cars" in t):
-            ck.error(p, f"{p}: give vehicle = \"coach\" (one vehicle: a preset or a table) or cars = "
-                        "[\"locomotive_car\", \"coach\", ...] (a train), "
-                        + ("not both" if "vehicle" in t else "the class has no vehicle"))
-        elif "vehicle" in t:
-            obj, v["vehicle"] = _class_vehicle(ck, t["vehicle"], f"{p}.vehicle")
-            cars, fields = [obj], [f"{p}.vehicle"]
-            if "gaps_m" in t:
-                ck.error(f"{p}.gaps_m", f"{p}.gaps_m: the gaps between the cars of a train (cars = [...]); a "
-                                        "class with one vehicle has none")
-        else:
-            items = t["cars"]
-            if not isinstance(items, list) or not items:
-                ck.error(f"{p}.cars", f"{p}.cars = {show(items)}: must be a list of cars from the front, e.g. "
-                                      "[\"locomotive_car\", \"coach\", \"coach\"] (presets or tables)")
-                items = []
-            v["cars"] = []
-            for j, item in enumerate(items):
-                obj, cv = _class_vehicle(ck, item, f"{p}.cars[{j}]", cars_only=True)
-                cars.append(obj)
-                fields.append(f"{p}.cars[{j}]")
-                v["cars"].append(cv)
-            g = c.gaps_m if c is not None else None
-            if g is not None and items and len(g) != len(items) - 1:
-                ck.error(f"{p}.gaps_m", f"{p}.gaps_m has {len(g)} value(s): one fewer than the {len(items)} "
-                                        f"cars ({len(items) - 1})")
+        v, train, one = {}, "cars" in t, ("vehicle" in t) != ("cars" in t)
+        if not one:
+            ck.say(p, "give vehicle = \"coach\" (one vehicle: a preset or a table) or cars = [\"locomotive_car\", "
+                      "\"coach\", ...] (a train), " + ("not both" if train else "the class has no vehicle"))
+        items = (t["cars"] if train else [t["vehicle"]]) if one else []
+        if one and train and (not isinstance(items, list) or not items):
+            ck.bad(f"{p}.cars", items, "must be a list of cars from the front, e.g. [\"locomotive_car\", \"coach\", "
+                                       "\"coach\"] (presets or tables)")
+            items = []
+        fields = [f"{p}.cars[{j}]" if train else f"{p}.vehicle" for j in range(len(items))]
+        cars, car_vals = (), ()
+        if items:
+            cars, car_vals = zip(*[_class_vehicle(ck, x, f, train) for x, f in zip(items, fields)])
+        if one:
+            v["cars" if train else "vehicle"] = list(car_vals) if train else car_vals[0]
+        if "gaps_m" in t and one and not train:
+            ck.say(f"{p}.gaps_m", "the gaps between the cars of a train (cars = [...]); a class with one vehicle "
+                                  "has none")
+        g = c.gaps_m if c is not None and one and train else None
+        if g is not None and items and len(g) != len(items) - 1:
+            ck.error(f"{p}.gaps_m", f"{p}.gaps_m has {len(g)} value(s): one fewer than the {len(items)} cars "
+                                    f"({len(items) - 1})")
         if "trains_per_day" in t and "mgt_per_day" in t:
-            ck.error(p, f"{p}: give trains_per_day or mgt_per_day, not both")
+            ck.say(p, "give trains_per_day or mgt_per_day, not both")
         elif "trains_per_day" not in t and "mgt_per_day" not in t:
-            ck.error(p, f"{p}: a class with no traffic; give trains_per_day (> 0 and <= 10000 trains a day) or "
-                        "mgt_per_day (> 0 and <= 2 MGT/day), or remove the class")
+            ck.say(p, "a class with no traffic; give trains_per_day (> 0 and <= 10000 trains a day) or mgt_per_day "
+                      "(> 0 and <= 2 MGT/day), or remove the class")
         if "axle_load_t" in t and "mgt_per_day" not in t:
-            ck.error(f"{p}.axle_load_t", f"{p}.axle_load_t: the nominal axle load that converts mgt_per_day "
-                                         "into trains; only with mgt_per_day")
+            ck.say(f"{p}.axle_load_t", "the nominal axle load that converts mgt_per_day into trains; only with "
+                                       "mgt_per_day")
         if len(ck.problems) > n0 or None in cars:
             vals.append(v)
             continue
         name = c.name or (cars[0].name if not train else f"train {i}")
         vals.append({"name": name, **v, **{k: x for k, x in dump(c).items() if k not in ("name", "vehicle", "cars")
                                            and x is not None}})
-        slug = slugify(name)
-        if slug in names:
-            ck.error(f"{p}.name", f"{p}.name = {name!r}: traffic class names must differ (also traffic[{names[slug]}]); "
-                                  "give each class its own name")
+        if not ck.unique(names, name, f"{p}.name", p, "traffic class names must differ (also {}); give each class "
+                                                      "its own name"):
             continue
-        names[slug] = i
-        cc = TrafficClassConfig(name=name, field=p, cars=tuple(cars), car_fields=tuple(fields), train=train,
+        cc = TrafficClassConfig(name=name, field=p, cars=cars, car_fields=tuple(fields), train=train,
                                 gaps=None if c.gaps_m is None else tuple(c.gaps_m), speed=to_si(c.speed_kmh, "km/h"),
                                 trains_per_day=c.trains_per_day, mgt_per_day=c.mgt_per_day, axle_load_t=c.axle_load_t)
         try:
             cc.build()
         except (TypeError, ValueError) as exc:
-            ck.error(p, f"{p}: {exc}")
+            ck.say(p, exc)
             continue
         out.append(cc)
     return tuple(out), vals
+
+
+_UNIQUE_SECTION = "section names must be unique (also {})"
 
 
 def _sections(ck: _Checker, doc, base_dir: Path, columns):
@@ -1034,13 +1045,13 @@ def _sections(ck: _Checker, doc, base_dir: Path, columns):
     if isinstance(raw, dict):
         raw = [raw]
     if not isinstance(raw, list) or not raw:
-        ck.error("section", f"section = {show(raw)}: must be one or more [[section]] tables")
+        ck.bad("section", raw, "must be one or more [[section]] tables")
         return (), []
     out, values, names = [], [], {}
     for i, t in enumerate(raw):
         p = f"section[{i}]"
         if not isinstance(t, dict):
-            ck.error(p, f"{p} = {show(t)}: must be a table with name and file")
+            ck.bad(p, t, "must be a table with name and file")
             continue
         if "recordings" in t:  # recording-car exports instead of a measurement file
             _recording_section(ck, t, p, columns, base_dir, names, out, values)
@@ -1049,18 +1060,11 @@ def _sections(ck: _Checker, doc, base_dir: Path, columns):
         if s is None:
             continue
         name = s.name or Path(s.file).stem
-        slug = slugify(name)
-        if slug in names:
-            ck.error(f"{p}.name", f"{p}.name = {name!r}: section names must be unique (also section[{names[slug]}])")
+        if not ck.unique(names, name, f"{p}.name", p, _UNIQUE_SECTION):
             continue
-        names[slug] = i
-        path = _path(base_dir, s.file)
-        if not _is_file(path):
-            ck.error(f"{p}.file", f"{p}.file = {s.file!r}: file not found ({path})")
+        path = ck.file(f"{p}.file", base_dir, s.file)
         for d, f in s.geometry_files:
-            if not _is_file(_path(base_dir, f)):
-                ck.error(f"{p}.geometry_files", f"{p}.geometry_files.{d:g} = {f!r}: file not found "
-                                                f"({_path(base_dir, f)})")
+            ck.file(f"{p}.geometry_files", base_dir, f, f"{p}.geometry_files.{d:g}")
         out.append(SectionConfig(name=name, file=s.file, path=path, spacing=s.spacing_m,
                                  interpolate_gaps=s.interpolate_gaps, geometry_files=s.geometry_files,
                                  base_dir=base_dir))
@@ -1178,28 +1182,19 @@ def _variants(ck: _Checker, t):
     if given.s_map:
         out.append(("s_map", None))
         vals["s_map"] = True
-    for key, kind, presets, model, default, cls in (
-            ("rails", "rail", RAIL_PRESETS, RAIL_TABLE, "UIC60", Rail),
-            ("vehicles", "vehicle", VEHICLE_PRESETS, VEHICLE_TABLE, "locomotive", Vehicle)):
-        items = getattr(given, key)
+    for key, kind, default, e_g in (("rails", "rail", "UIC60", '["rail_a", "UIC60", "rail_b"]'),
+                                    ("vehicles", "vehicle", "locomotive", '["vehicle_a", "locomotive", "vehicle_b"]')):
+        items, seen = getattr(given, key), {}
         if not isinstance(items, list):
-            ck.error(f"variants.{key}", f"variants.{key} = {show(items)}: must be a list, e.g. "
-                                        + ('["rail_a", "UIC60", "rail_b"]' if kind == "rail"
-                                           else '["vehicle_a", "locomotive", "vehicle_b"]'))
+            ck.bad(f"variants.{key}", items, f"must be a list, e.g. {e_g}")
             continue
-        seen = {}
         vals[key] = []
         for i, item in enumerate(items):
-            obj, v = _component(ck, item, f"variants.{key}[{i}]", kind, presets, model, default, cls)
-            if obj is None:
-                continue
-            if slugify(obj.name) in seen:
-                ck.error(f"variants.{key}[{i}]", f"variants.{key}[{i}]: name {obj.name!r} is used twice (also "
-                                                 f"[{seen[slugify(obj.name)]}]); give each variant its own name")
-                continue
-            seen[slugify(obj.name)] = i
-            out.append((kind, obj))
-            vals[key].append(item if isinstance(item, str) else v)
+            obj, v = _component(ck, item, f"variants.{key}[{i}]", kind, default)
+            if obj is not None and ck.unique(seen, obj.name, f"variants.{key}[{i}]", f"[{i}]",
+                                             "the name is used twice (also {}); give each variant its own name"):
+                out.append((kind, obj))
+                vals[key].append(item if isinstance(item, str) else v)
     return out, vals
 
 
@@ -1327,12 +1322,8 @@ def _memory_sections(ck: _Checker, doc, data):
         ck.error("section", "[[section]] and sections given in memory: give one or the other")
     out, values, names = [], [], {}
     for i, sec in enumerate(data):
-        slug = slugify(sec.name)
-        if slug in names:
-            ck.error(f"section[{i}].name", f"section[{i}].name = {sec.name!r}: section names must be unique "
-                                           f"(also section[{names[slug]}])")
+        if not ck.unique(names, sec.name, f"section[{i}].name", f"section[{i}]", _UNIQUE_SECTION):
             continue
-        names[slug] = i
         out.append(SectionConfig(name=sec.name, file="", path=None, data=sec))
         values.append({"name": sec.name, "file": f"(in memory, {sec.n_sleepers} sleepers)"})
     return tuple(out), values
@@ -1365,7 +1356,7 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
     if meas is not None and meas.synchronise:
         sections = tuple(replace(s, synchronise=True) if s.data is None and not s.recordings else s
                          for s in sections)
-    rail, rail_v = _component(ck, ck.table(doc, "rail"), "rail", "rail", RAIL_PRESETS, RAIL_TABLE, "UIC60", Rail)
+    rail, rail_v = _component(ck, ck.table(doc, "rail"), "rail", "rail", "UIC60")
     mix = isinstance(doc.get("traffic"), list)  # [[traffic]] classes instead of [vehicle] and [traffic]
     traffic = None
     if mix:
@@ -1378,8 +1369,7 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
             (c.field, c.vehicle, c.speed * 3.6) for c in classes] if len(classes) == len(doc["traffic"]) else [
             (f"traffic[{i}]", None, None) for i in range(max(len(doc["traffic"]), 1))])
     else:
-        vehicle, veh_v = _component(ck, ck.table(doc, "vehicle"), "vehicle", "vehicle", VEHICLE_PRESETS,
-                                    VEHICLE_TABLE, "locomotive", Vehicle)
+        vehicle, veh_v = _component(ck, ck.table(doc, "vehicle"), "vehicle", "vehicle", "locomotive")
         run, run_v = _run(ck, ck.table(doc, "run"), vehicle)
         classes = ()
         if "traffic" not in doc:
@@ -1621,8 +1611,7 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
             except ValueError as exc:
                 ck.error(f"{q}.date", str(exc))
                 ok = False
-        if not _is_file(_path(base_dir, r.file)):
-            ck.error(f"{q}.file", f"{q}.file = {r.file!r}: file not found ({_path(base_dir, r.file)})")
+        ck.file(f"{q}.file", base_dir, r.file)
         items.append((when, day, r.file, q))
     if not ok:
         return
@@ -1641,12 +1630,7 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
         seen[d] = q
     items.sort(key=lambda it: it[1])
     name = s.name or Path(items[0][2]).stem
-    slug = slugify(name)
-    if slug in names:
-        ck.error(f"{p}.name", f"{p}.name = {name!r}: section names must be unique (also section[{names[slug]}])")
-        return
-    names[slug] = len(names)
-    if columns is None:
+    if not ck.unique(names, name, f"{p}.name", p, _UNIQUE_SECTION) or columns is None:
         return
     recs = tuple((d, f, w.isoformat() if w is not None else None) for w, d, f, _ in items)
     out.append(SectionConfig(name=name, file=", ".join(f for _, f, _ in recs), path=None, spacing=s.spacing_m,
