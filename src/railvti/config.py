@@ -1,35 +1,21 @@
 """Study configuration: one TOML file describes a whole study (``railvti run study.toml``).
 
-Every field is validated before any computation starts. The tables are declared once, below
-(:data:`STUDY`, :data:`SECTION`, :data:`MEASUREMENT`, :data:`TRACK`, :data:`RAIL_IRREGULARITY`,
-:data:`RAIL_TABLE`, :data:`VEHICLE_TABLE`, :data:`RUN`, :data:`TRAFFIC`, :data:`TRAFFIC_CLASS`,
-the settlement laws of :data:`railvti.settlement.LAWS`, :data:`VARIANTS`, :data:`FORECAST`,
-:data:`MAINTENANCE`, :data:`OUTPUT`), with :mod:`railvti._schema`: each field's type, unit,
-range, choices, default and description. From them come the messages (the field as its TOML
-path, the value, what is allowed; a "did you mean" for an unknown key), the normalised values
-of :meth:`StudyConfig.to_toml` and the example config (``railvti init-config``,
-:data:`EXAMPLE_TOML`). The functions of this module add the rules between fields. All unit
-conversions to SI happen in one place, :data:`UNITS` / :func:`to_si`: the config objects
-(:class:`StudyConfig` and its parts) hold SI values only (m, s, N, kg, m/s).
+Every table is declared once, below, with :mod:`railvti._schema`: each field's type, unit,
+range, choices, default and description (the settlement laws' from
+:data:`railvti.settlement.LAWS`). From the declarations come the messages (the field as its TOML
+path, the value, what is allowed), the normalised values of :meth:`StudyConfig.to_toml`, the
+example config (``railvti init-config``, :data:`EXAMPLE_TOML`) and the one conversion to SI
+(:func:`railvti._schema.si`): the config objects hold SI values only. The functions of this
+module add the rules between fields. Relative paths are relative to the config file's folder.
 
-A traffic mix (``[[traffic]]``) replaces ``[vehicle]``, ``run.speed_kmh`` and ``[traffic]``;
-a section of recording-car exports gives ``recordings`` instead of ``file``; ``[forecast]`` and
-``[maintenance]`` make it a maintenance forecast.
+A traffic mix (``[[traffic]]``, :class:`railvti.TrafficMix`) replaces ``[vehicle]``,
+``run.speed_kmh`` and ``[traffic]``: rail variants run the whole mix, vehicle variants are
+refused, the calibration of ``s`` runs the whole mix. A section of recording-car exports gives
+``recordings`` instead of ``file``; ``[forecast]`` and ``[maintenance]`` make a maintenance
+forecast. ``railvti run`` without a config file runs :func:`builtin_config`.
 
-Relative paths (section files, output folder) are relative to the folder of the config file.
-
-The settlement laws, their parameters, units, ranges and defaults are those of the registry
-:data:`railvti.settlement.LAWS`. ``railvti run`` without a config file runs
-:func:`builtin_config`: the example study on the bundled synthetic sections.
-
-A traffic mix (``[[traffic]]``) runs one pass per class and settlement update
-(:class:`railvti.TrafficMix`, docs/theory.md "Traffic"). Its rail variants run the whole mix on
-each rail; vehicle variants are refused (a mix names its vehicles; compare fleets as studies of
-their own); the calibration of ``s`` runs the whole mix (each axle one load cycle).
-
-Extending the schema: a new table (e.g. a rail irregularity, a support model, a maintenance plan) is validated here into a field of :class:`StudyConfig`, and used in
-one place of the pipeline, :func:`railvti.runner.section_result`, which builds every track and
-runs every loop of a study.
+A new table is validated here into a field of :class:`StudyConfig` and used in one place of the
+pipeline, :func:`railvti.runner.section_result`, which builds every track and runs every loop.
 """
 from __future__ import annotations
 
@@ -47,7 +33,7 @@ from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
 from ._schema import (REQUIRED, SI, UNITS, Refused, si, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
                       number_fields, quantity, range_text, show, table, text, to_si, validate)
 from ._store import atomic_write
-from .contact import contact_period as _wheel_contact_period
+from .contact import shortest_contact_period
 from .initialisation import ASSUMED_STIFFNESS_MAX_COV
 from .integrator import LEAD_IN_CLEAR, LEAD_OUT, axle_span, wheel_range
 from .settlement import LAWS
@@ -66,24 +52,8 @@ SECTION_TABLE = "section"
 def contact_period(vehicle) -> tuple[float, float]:
     """Period [s] of the wheel on the linearised Hertz contact spring, and that stiffness [N/m]
     (:func:`railvti.contact.contact_period`). A :class:`~railvti.Car` or :class:`~railvti.Train`:
-    the shortest period of its wheels (each car's wheel mass and radius at its largest static
-    wheel load)."""
-    return _shortest_contact_period(vehicle)[0]
-
-
-def _shortest_contact_period(vehicle):
-    """``((period, k_H), (wheel mass, radius, load))`` of the wheel with the shortest period."""
-    return min(((_wheel_contact_period(*w), w) for w in _wheels(vehicle)), key=lambda pw: pw[0][0])
-
-
-def _wheels(vehicle) -> list:
-    """``[(wheel mass [kg], radius [m], static wheel load [N])]``: one per 1/8 car or car."""
-    if isinstance(vehicle, Vehicle):
-        return [(vehicle.wheel_mass, vehicle.wheel_radius, vehicle.static_wheel_load)]
-    cars = vehicle.cars if isinstance(vehicle, Train) else (vehicle,)
-    return [(c.wheel_mass, c.wheel_radius, float(np.max(c.static_wheel_loads))) for c in cars]
-
-
+    the shortest period of its wheels (:func:`railvti.contact.shortest_contact_period`)."""
+    return shortest_contact_period(vehicle)[0]
 
 
 class ConfigError(ValueError):
@@ -388,7 +358,30 @@ class StudyConfig:
         ``sections``: :meth:`read_sections`. Raises ConfigError naming the field; the
         plausibility warning of a profile (rms of several mm in 0.1-3 m) is a RuntimeWarning
         naming the field."""
-        return _study_rail_irregularities(self, sections, span)
+        import warnings
+
+        from .io import MeasurementFileError
+        problems, out = [], []
+        vehicle = None
+        if span is None and self.max_axle_span > 0:
+            c = max(self.traffic_classes, key=lambda c: axle_span(c.vehicle))
+            vehicle = f"{c.field} ({c.name!r})"  # the class of the longest axle span
+        for i, (sc, sec) in enumerate(zip(self.sections, sections)):
+            irr, where = sc.rail_irregularity, f"section[{i}] ({sc.name!r})"
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    out.append(irr and irr.build(sec, self.max_axle_span if span is None else span, vehicle))
+            except (MeasurementFileError, ValueError) as exc:
+                problems.append((f"{irr.field}.file" if irr.file is not None else irr.field,
+                                 f"{irr.describe()} ({where}): {exc}"))
+                out.append(None)
+                continue
+            for w in caught:
+                warnings.warn(f"{irr.describe()} ({where}): {w.message}", RuntimeWarning, stacklevel=2)
+        if problems:
+            raise ConfigError(self.source, problems)
+        return out
 
 
 def _axle_spacing_problems(cfg: StudyConfig, sec, where: str) -> list:
@@ -402,44 +395,6 @@ def _axle_spacing_problems(cfg: StudyConfig, sec, where: str) -> list:
                                  f"({sec.spacing:g} m); neighbouring axles must be at least one sleeper spacing apart"))
                 break
     return out
-
-
-def _study_rail_irregularities(cfg: StudyConfig, sections, span: float | None = None) -> list:
-    """:meth:`StudyConfig.rail_irregularities`."""
-    import warnings
-
-    from .io import MeasurementFileError
-    problems, out = [], []
-    for i, (sc, sec) in enumerate(zip(cfg.sections, sections)):
-        irr_cfg = sc.rail_irregularity
-        if irr_cfg is None:
-            out.append(None)
-            continue
-        where = f"section[{i}] ({sc.name!r})"
-        fld = f"{irr_cfg.field}.file" if irr_cfg.file is not None else irr_cfg.field
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                irr = irr_cfg.build(sec, cfg.max_axle_span if span is None else span,
-                                    vehicle=_longest_vehicle(cfg) if span is None else None)
-        except (MeasurementFileError, ValueError) as exc:
-            problems.append((fld, f"{irr_cfg.describe()} ({where}): {exc}"))
-            out.append(None)
-            continue
-        for w in caught:
-            warnings.warn(f"{irr_cfg.describe()} ({where}): {w.message}", RuntimeWarning, stacklevel=3)
-        out.append(irr)
-    if problems:
-        raise ConfigError(cfg.source, problems)
-    return out
-
-
-def _longest_vehicle(cfg: StudyConfig) -> str | None:
-    """The config's words for the traffic class with the longest axle span (None: all 1/8 cars)."""
-    if cfg.max_axle_span <= 0:
-        return None
-    c = max(cfg.traffic_classes, key=lambda c: axle_span(c.vehicle))
-    return f"{c.field} ({c.name!r})"
 
 
 def slugify(name: str) -> str:
@@ -1076,7 +1031,7 @@ def _sections(ck: _Checker, doc, base_dir: Path, columns):
 
 def _dt_warnings(ck: _Checker, dt, vehicle, speed, where: str = ""):
     """Warnings of a time step too coarse for the contact dynamics or the sleeper bay."""
-    (period, k_h), (m_w, _, load) = _shortest_contact_period(vehicle)
+    (period, k_h), (m_w, _, load) = shortest_contact_period(vehicle)
     if dt > period / 20:
         ck.warnings.append(
             f"{where}run.dt_s = {dt:g} s is coarse for the wheel-on-rail contact dynamics: the wheel "

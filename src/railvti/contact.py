@@ -67,6 +67,36 @@ def contact_period(wheel_mass: float, wheel_radius: float, wheel_load: float) ->
     return 2.0 * math.pi * math.sqrt(wheel_mass / k_h), k_h
 
 
+def shortest_contact_period(vehicle) -> tuple:
+    """The wheel of a vehicle with the shortest :func:`contact_period`.
+
+    Parameters
+    ----------
+    vehicle : railvti.Vehicle, railvti.Car or railvti.Train
+        A 1/8 car (its one wheel), a car or a train (each car's wheel mass and radius at its
+        largest static wheel load).
+
+    Returns
+    -------
+    (period, k_H) : (float, float)
+        As :func:`contact_period` [s], [N/m].
+    (wheel_mass, wheel_radius, wheel_load) : (float, float, float)
+        That wheel [kg], [m], [N].
+
+    References
+    ----------
+    .. [1] docs/theory.md, "Wheel-rail contact".
+    """
+    from .vehicle import Train, Vehicle
+
+    if isinstance(vehicle, Vehicle):
+        wheels = [(vehicle.wheel_mass, vehicle.wheel_radius, vehicle.static_wheel_load)]
+    else:
+        wheels = [(c.wheel_mass, c.wheel_radius, float(np.max(c.static_wheel_loads)))
+                  for c in (vehicle.cars if isinstance(vehicle, Train) else (vehicle,))]
+    return min(((contact_period(*w), w) for w in wheels), key=lambda pw: pw[0][0])
+
+
 def hertz_force(indentation, G: float):
     """Contact force ``P = (delta / G)^(3/2)`` for ``delta > 0`` and exactly 0 otherwise [N].
 
