@@ -138,6 +138,20 @@ def custom(default, check, what: str, *, doc="", unit="", quantity=None):
     return _field(Annotated[Any, AfterValidator(check)], default, meta)
 
 
+def sub(model, default=None, *, many=False, one=False, doc="", what=None):
+    """A sub-table of the declared ``model`` (``[track.usp]``); ``many``: a list of them, at
+    least one (``one``: a single table too, as a list of one)."""
+    keys = ", ".join(model.model_fields)
+    what = what or (f"a table ({keys})" + (" or a list of such tables" if one else "") if not many or one
+                    else f"a list of tables ({keys})")
+    typ = list[model] if many else model
+    if one:
+        from pydantic import BeforeValidator
+        typ = Annotated[typ, BeforeValidator(lambda v: [v] if isinstance(v, dict) else v)]
+    meta = dict(kind="sub", model=model, doc=doc, what=what)
+    return _field(typ if default is REQUIRED else typ | None, default, meta, **({"min_length": 1} if many else {}))
+
+
 _STRICT = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False, str_strip_whitespace=True, frozen=True,
                      defer_build=True)  # a table's validator is built when first used, not at import
 
@@ -151,11 +165,25 @@ def meta(model, key) -> dict:
     return model.model_fields[key].json_schema_extra or {}
 
 
+def _locate(model, prefix: str, loc: tuple, raw):
+    """``(TOML path, model, key)`` of an error's location: its last key in the (sub-)table that
+    declares it (an index of a single table given for a list of them is left out)."""
+    name, key = prefix, ""
+    for i, x in enumerate(loc):
+        if isinstance(x, int):
+            if isinstance(raw, list):
+                name, raw = f"{name}[{x}]", raw[x] if x < len(raw) else None
+            continue
+        key, name = str(x), f"{name}.{x}" if name else str(x)
+        m = meta(model, key) if key in model.model_fields else {}
+        raw = raw.get(key) if isinstance(raw, dict) else None
+        if m.get("model") and any(isinstance(y, str) for y in loc[i + 1:]):
+            model = m["model"]
+    return name, model, key
+
+
 def _message(model, prefix: str, err: dict, raw: dict) -> tuple[str, str]:
-    loc = err["loc"]
-    key = str(loc[0]) if loc else ""
-    name = (f"{prefix}.{key}" if prefix else key) + "".join(f"[{x}]" if isinstance(x, int) else f".{x}"
-                                                            for x in loc[1:])
+    name, model, key = _locate(model, prefix, err["loc"], raw)
     kind, v = err["type"], err.get("input")
     if kind == "extra_forbidden":
         allowed = list(model.model_fields)
@@ -169,6 +197,10 @@ def _message(model, prefix: str, err: dict, raw: dict) -> tuple[str, str]:
         r = err["ctx"]["error"]
         return name, f"{name}{r.at}{r.text}" if r.at is not None else f"{name} = {show(v)}: {r.text}"
     k = m.get("kind")
+    if k == "sub":
+        keys = ", ".join(m["model"].model_fields)
+        what = {"too_short": "at least one table", "model_type": f"a table ({keys})"}.get(kind, m["what"])
+        return name, f"{name} = {show(v)}: must be {what}"
     if k == "number":
         if kind in ("float_type", "int_type") or isinstance(v, bool):
             what = "a number" if m["unit"] in ("", "1") else f"a number in {m['unit']}"
@@ -196,10 +228,23 @@ def validate(model, raw, prefix: str, problems: list, warnings: list):
         errors = exc.errors(include_url=False)
         problems += [_message(model, prefix, e, raw) for e in errors]
         obj, bad = None, {e["loc"][0] for e in errors if e["loc"]}
-    ok = obj is not None
-    for key in model.model_fields.keys() & raw.keys() - bad:  # the fields that passed: whole, plausible
-        m, v = meta(model, key), finite(raw[key])
-        name = f"{prefix}.{key}" if prefix else key
+    judged = _judge(model, raw, prefix, bad, problems, warnings)
+    return obj if obj is not None and judged else None
+
+
+def _judge(model, raw: dict, prefix: str, bad, problems: list, warnings: list) -> bool:
+    """The fields of ``raw`` that passed (not in ``bad``), sub-tables included: whole numbers
+    where declared so, and plausible (:func:`railvti._plausible.judge`); False on a problem."""
+    ok = True
+    for key in model.model_fields.keys() & raw.keys() - bad:
+        m, name = meta(model, key), f"{prefix}.{key}" if prefix else key
+        if m.get("model"):
+            items = raw[key] if isinstance(raw[key], list) else [raw[key]]
+            for j, item in enumerate(items):
+                at = f"{name}[{j}]" if isinstance(raw[key], list) else name
+                ok = _judge(m["model"], item, at, set(), problems, warnings) and ok
+            continue
+        v = finite(raw[key])
         if v is None:
             continue
         if m.get("integer") and v != int(v):
@@ -214,7 +259,7 @@ def validate(model, raw, prefix: str, problems: list, warnings: list):
                     ok = False
                 else:
                     warnings.append(msg)
-    return obj if ok else None
+    return ok
 
 
 def dump(obj) -> dict:

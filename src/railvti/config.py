@@ -30,7 +30,7 @@ import numpy as np
 import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
-from ._schema import (REQUIRED, SI, UNITS, Refused, si, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
+from ._schema import (REQUIRED, SI, UNITS, Refused, si, sub, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
                       number_fields, quantity, range_text, show, table, text, to_si, validate)
 from ._store import atomic_write
 from .contact import shortest_contact_period
@@ -644,12 +644,14 @@ _ASSUMED = dict(
     assumed_stiffness_cov=number(0.0, "1", 0.0, ASSUMED_STIFFNESS_MAX_COV, lo_incl=True,
                                  doc="its scatter from sleeper to sleeper [-], 0-2 (the band draws it)"),
     assumed_stiffness_correlation_length_m=number(0.0, "m", 0.0, 1e4, lo_incl=True))
+USP = table("usp", bedding_modulus_N_per_mm3=number(REQUIRED, "N/mm^3", 0.0, 5.0),
+            bearing_area_m2=number(REQUIRED, "m^2", 0.0, 2.0))
 _TWO_LAYER = dict(
     model=choice("single-layer", {"single-layer": "the paper's support",
                                   "two-layer": "rail pad, sleeper mass, the layer below the sleeper"}),
     pad_stiffness_MN_per_m=number(200.0, "MN/m", 1.0, 10000.0), pad_damping_kNs_per_m=number(
         28.0, "kN s/m", 0.0, 10000.0, lo_incl=True), sleeper_mass_kg=number(140.0, "kg", 0.0, 1000.0),
-    usp=custom(None, _any, "a table (bedding_modulus_N_per_mm3, bearing_area_m2)"))
+    usp=sub(USP))
 TRACK = table(
     "track", support_damping_kNs_per_m=quantity("support_damping", "kN s/m", 50.0,
                                                 doc="damping of each rail-seat support"),
@@ -657,8 +659,6 @@ TRACK = table(
                                "tensionless": "pushes only, a lifted sleeper is free"},
                     doc="\"linear\" (the paper's spring-damper) or \"tensionless\" (pushes, never pulls)"),
     **_ASSUMED, **_TWO_LAYER)
-USP = table("usp", bedding_modulus_N_per_mm3=number(REQUIRED, "N/mm^3", 0.0, 5.0),
-            bearing_area_m2=number(REQUIRED, "m^2", 0.0, 2.0))
 RUN = table(
     "run", speed_kmh=custom(100.0, _speed_kmh, f"a number in km/h, {SPEED_RANGE_TEXT}", doc="vehicle speed [km/h] (5-500)",
                             unit="km/h"),
@@ -677,11 +677,12 @@ SECTION = table("section", name=text(), file=text(REQUIRED), spacing_m=number(
     None, "m", 0.3, 1.5, lo_incl=True, doc="sleeper grid [m]; default: the median step of position_m"),
                 interpolate_gaps=flag(False, doc="true: bridge steps > 1.5 spacings by linear interpolation"), geometry_files=custom((), _geometry_files, "a table day = file"),
                 rail_irregularity=custom(None, _any, "a table"))
-RECORDING_SECTION = table("section", name=text(), recordings=custom(REQUIRED, _any, "a list of tables"),
-                          spacing_m=number(REQUIRED, "m", 0.3, 1.5, lo_incl=True), interpolate_gaps=flag(False),
-                          rail_irregularity=custom(None, _any, "a table"))
 RECORDING = table("recording", file=text(REQUIRED), date=custom(None, _any, "a date"),
                   day=number(None, "d", 0.0, 1e5, lo_incl=True))
+RECORDING_SECTION = table("section", name=text(), recordings=sub(
+    RECORDING, REQUIRED, many=True, what="a list of tables [{ file = \"run1.csv\", date = \"2017-01-10\" }, ...], one per run"),
+                          spacing_m=number(REQUIRED, "m", 0.3, 1.5, lo_incl=True), interpolate_gaps=flag(False),
+                          rail_irregularity=custom(None, _any, "a table"))
 WELDS = table("welds", spacing_m=number(REQUIRED, "m", 0.0, 10000.0), depth_mm=quantity("weld_depth", "mm", REQUIRED),
               length_m=quantity("weld_length", "m", REQUIRED),
               kind=choice("dip", {"dip": "below the rail surface", "peak": "a crown above it"},
@@ -697,7 +698,7 @@ RAIL_IRREGULARITY = table(
                                                "<= 25 m (default [0.1, 3.0])"), "[short, long] in m", doc="wavelengths [m]"),
     rms_mm=quantity("rail_irregularity", "mm", doc="optional: rescale the profile to this rms"),
     seed=custom(0, _seed, "a whole number >= 0", doc="section i (0, 1, ...) gets the realisation of seed + i"),
-    sample_spacing_m=number(0.01, "m", 0.0, 0.05), welds=custom(None, _any, "a table or a list of tables"))
+    sample_spacing_m=number(0.01, "m", 0.0, 0.05), welds=sub(WELDS, many=True, one=True))
 RAIL_PRESETS = {"uic60": ("UIC60", Rail.uic60), "raila": ("rail_a", Rail.rail_a), "railb": ("rail_b", Rail.rail_b)}
 VEHICLE_PRESETS = {"locomotive": ("locomotive", Vehicle.locomotive), "vehiclea": ("vehicle_a", Vehicle.vehicle_a),
                    "vehicleb": ("vehicle_b", Vehicle.vehicle_b)}
@@ -1153,74 +1154,43 @@ def _variants(ck: _Checker, t):
     return out, vals
 
 
-def _welds(ck: _Checker, raw, prefix) -> tuple[tuple, list]:
-    """``welds``: one table or a list of tables (several weld families)."""
-    items = [raw] if isinstance(raw, dict) else raw
-    if not isinstance(items, list) or not items or not all(isinstance(w, dict) for w in items):
-        ck.error(prefix, f"{prefix} = {show(raw)}: must be a table (spacing_m, depth_mm, length_m, kind) or a "
-                         "list of such tables")
-        return (), []
-    out, vals = [], []
-    for j, w in enumerate(items):
-        p = prefix if isinstance(raw, dict) else f"{prefix}[{j}]"
-        c = ck.check(WELDS, w, p)
-        if c is None:
-            continue
-        if c.length_m > c.spacing_m:
-            ck.error(f"{p}.length_m", f"{p}.length_m = {c.length_m:g} m: longer than {p}.spacing_m = "
-                                      f"{c.spacing_m:g} m (the bumps of neighbouring welds would overlap)")
-            continue
-        out.append(si(c))
-        vals.append(dump(c))
-    return tuple(out), vals
-
-
 def _rail_irregularity(ck: _Checker, t, prefix: str, base_dir: Path):
     """A ``[rail_irregularity]`` table: (RailIrregularityConfig or None, normalised values)."""
     if not isinstance(t, dict):
-        ck.error(prefix, f"{prefix} = {show(t)}: must be a table (file = \"...\", or spectrum = \"german\", plus "
-                         "optional welds)")
+        ck.bad(prefix, t, "must be a table (file = \"...\", or spectrum = \"german\", plus optional welds)")
         return None, None
     n_problems = len(ck.problems)
     c = ck.check(RAIL_IRREGULARITY, t, prefix)
     if "file" in t and "spectrum" in t:
-        ck.error(prefix, f"{prefix}: give file (a measured profile) or spectrum (a generated one), not both")
+        ck.say(prefix, "give file (a measured profile) or spectrum (a generated one), not both")
     if not any(k in t for k in ("file", "spectrum", "welds")):
-        ck.error(prefix, f"{prefix}: give file = \"....csv\" (columns position_m, rail_irregularity_mm), or "
-                         "spectrum = \"german\" | \"sato\", and/or welds")
-    generated = ("level", "coefficient_rad2", "band_m", "rms_mm", "seed")
-    for key in generated if "file" in t else ():
+        ck.say(prefix, "give file = \"....csv\" (columns position_m, rail_irregularity_mm), or spectrum = \"german\" "
+                       "| \"sato\", and/or welds")
+    for key in ("level", "coefficient_rad2", "band_m", "rms_mm", "seed") if "file" in t else ():
         if key in t:
-            ck.error(f"{prefix}.{key}", f"{prefix}.{key}: belongs to a generated profile (spectrum = ...); a "
-                                        "profile from a file takes only welds besides the file")
-    welds, weld_vals = _welds(ck, t["welds"], f"{prefix}.welds") if "welds" in t else ((), [])
+            ck.say(f"{prefix}.{key}", "belongs to a generated profile (spectrum = ...); a profile from a file takes "
+                                      "only welds besides the file")
     if c is None:
         return None, None
-    vals = {} if c.file is None else {"file": c.file}
+    vals = {"file": c.file} if c.file is not None else {}
     vals["sample_spacing_m"] = c.sample_spacing_m
-    path, level = None, None
-    if c.file is not None:
-        path = _path(base_dir, c.file)
-        if not _is_file(path):
-            ck.error(f"{prefix}.file", f"{prefix}.file = {c.file!r}: file not found ({path})")
+    path = None if c.file is None else ck.file(f"{prefix}.file", base_dir, c.file)
+    level = None
     if c.spectrum == "german":
-        level = c.level if "level" in t else "low"
+        level = vals["level"] = c.level if "level" in t else "low"
         if level not in ("low", "high"):
-            ck.error(f"{prefix}.level", f"{prefix}.level = {show(level)}: the German spectrum has the levels "
-                                        "'low' and 'high' (disturbance)")
+            ck.bad(f"{prefix}.level", level, "the German spectrum has the levels 'low' and 'high' (disturbance)")
         if "coefficient_rad2" in t:
-            ck.error(f"{prefix}.coefficient_rad2", f"{prefix}.coefficient_rad2: the coefficient of the Sato "
-                                                   "spectrum; the German spectrum takes level = 'low' | 'high'")
-        vals["level"] = level
+            ck.say(f"{prefix}.coefficient_rad2", "the coefficient of the Sato spectrum; the German spectrum takes "
+                                                 "level = 'low' | 'high'")
     elif c.spectrum == "sato":
         if "level" in t:
-            ck.error(f"{prefix}.level", f"{prefix}.level: the Sato spectrum takes its coefficient as "
-                                        "coefficient_rad2 [m^2 (rad/m)^2 = rad^2], not a level")
-        level = c.coefficient_rad2
+            ck.say(f"{prefix}.level", "the Sato spectrum takes its coefficient as coefficient_rad2 [m^2 (rad/m)^2 = "
+                                      "rad^2], not a level")
+        level = vals["coefficient_rad2"] = c.coefficient_rad2
         if level is None:
             ck.error(f"{prefix}.coefficient_rad2", f"{prefix}.coefficient_rad2 is required "
                                                    f"({meta(RAIL_IRREGULARITY, 'coefficient_rad2')['what']})")
-        vals["coefficient_rad2"] = level
     band = tuple(c.band_m)
     if c.spectrum is not None:
         if band[0] < 2 * c.sample_spacing_m:
@@ -1234,13 +1204,18 @@ def _rail_irregularity(ck: _Checker, t, prefix: str, base_dir: Path):
         if c.rms_mm is not None:
             vals["rms_mm"] = c.rms_mm
         vals.update(spectrum=c.spectrum, seed=c.seed)
-    if weld_vals:
-        vals["welds"] = weld_vals
+    for j, w in enumerate(c.welds or ()):  # several weld families: a list of tables
+        p = f"{prefix}.welds" + ("" if isinstance(t["welds"], dict) else f"[{j}]")
+        if w.length_m > w.spacing_m:
+            ck.error(f"{p}.length_m", f"{p}.length_m = {w.length_m:g} m: longer than {p}.spacing_m = "
+                                      f"{w.spacing_m:g} m (the bumps of neighbouring welds would overlap)")
+    if c.welds:
+        vals["welds"] = [dump(w) for w in c.welds]
     if len(ck.problems) > n_problems:
         return None, vals
     return RailIrregularityConfig(field=prefix, file=c.file, path=path, spectrum=c.spectrum, level=level, band=band,
                                   rms=None if c.rms_mm is None else to_si(c.rms_mm, "mm"), seed=c.seed,
-                                  sample_spacing=c.sample_spacing_m, welds=welds), vals
+                                  sample_spacing=c.sample_spacing_m, welds=tuple(si(w) for w in c.welds or ())), vals
 
 
 def _section_rail_irregularities(ck: _Checker, doc, raw_sections, sections, sec_vals, base_dir):
@@ -1420,14 +1395,8 @@ def _two_layer(ck: _Checker, t, tr, v, vals):
         if extra:
             ck.error(f"track.{extra[0]}", f"track.{extra[0]}: only with track.model = 'two-layer'")
         return None, None
-    usp = None
-    if tr.usp is not None:
-        if not isinstance(tr.usp, dict):
-            ck.error("track.usp", f"track.usp = {show(tr.usp)}: must be a table (bedding_modulus_N_per_mm3, "
-                                  "bearing_area_m2)")
-        else:
-            u = ck.check(USP, tr.usp, "track.usp")
-            usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
+    u = tr.usp
+    usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
     vals.update({k: v[k] for k in _TWO_LAYER if v[k] is not None})
     layers = si(tr)
     return TwoLayer(layers.pad_stiffness, layers.pad_damping, layers.sleeper_mass), usp
@@ -1540,25 +1509,12 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
     s = ck.check(RECORDING_SECTION, {k: v for k, v in t.items() if k != "file"}, p)
     if s is None:
         return
-    if not isinstance(s.recordings, list) or not s.recordings:
-        ck.error(f"{p}.recordings", f"{p}.recordings = {show(s.recordings)}: must be a list of tables "
-                                    "[{ file = \"run1.csv\", date = \"2017-01-10\" }, ...], one per run")
-        return
     items, ok = [], True
-    for j, item in enumerate(s.recordings):
-        q = f"{p}.recordings[{j}]"
-        if not isinstance(item, dict):
-            ck.error(q, f"{q} = {show(item)}: must be a table {{ file = \"run.csv\", date = \"2017-01-10\" }}")
-            ok = False
-            continue
-        r = ck.check(RECORDING, item, q)
-        if r is None:
-            ok = False
-            continue
-        when, day = None, r.day
+    for j, r in enumerate(s.recordings):
+        q, when = f"{p}.recordings[{j}]", None
         if (r.date is None) == (r.day is None):
-            ck.error(q, f"{q}: give the run's date (year-month-day, e.g. date = \"2017-01-10\") or its day "
-                        "(day = 21), one of them")
+            ck.say(q, "give the run's date (year-month-day, e.g. date = \"2017-01-10\") or its day (day = 21), one of "
+                      "them")
             ok = False
         elif r.date is not None:
             try:
@@ -1567,7 +1523,7 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
                 ck.error(f"{q}.date", str(exc))
                 ok = False
         ck.file(f"{q}.file", base_dir, r.file)
-        items.append((when, day, r.file, q))
+        items.append((when, r.day, r.file, q))
     if not ok:
         return
     if len({w is None for w, _, _, _ in items}) > 1:
