@@ -452,22 +452,6 @@ class RailIrregularityConfig:
                                          welds=[vars(w) for w in self.welds], sample_spacing=self.sample_spacing)
 
 
-# --------------------------------------------------------------------------- forecast, maintenance
-
-_LIMIT_KEYS = {f"{lv}_{ix}_mm": (lv, ix) for lv in ("alert", "intervention", "immediate_action")
-               for ix in ("sigma", "peak")}
-
-
-# --------------------------------------------------------------------------- sections of recording-car exports
-# [[section]] recordings = [{ file = "...", date = "2017-01-10" }, ...] instead of file: one export per
-# run (railvti.read_recording), its columns named in [measurement] position_columns, level_column and
-# rail_columns. Dates become days, day 0 = the section's first recording; the runs are synchronised
-# (railvti.synchronise; unless [measurement] synchronise = false) and resampled to the sleeper grid.
-_RECORDING_KEYS = ("position_columns", "level_column", "rail_columns")
-#: the examples of :func:`write_example` (``railvti init-config --example``)
-EXAMPLES = ("paper", "recording")
-
-
 # --------------------------------------------------------------------------- field checks of their own form
 def _bounded(v, unit, lo, hi, lo_incl=False, what="a number"):
     """``v`` a finite number within ``lo``-``hi``, or Refused with the range."""
@@ -1500,7 +1484,9 @@ def _forecast_tables(ck: _Checker, doc, run):
 
 
 def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict, out: list, values: list):
-    """Validate one ``[[section]]`` of recordings; append its SectionConfig and values."""
+    """Validate one ``[[section]]`` of recordings (``recordings = [{ file = "...", date =
+    "2017-01-10" }, ...]`` instead of ``file``: one export per run, its columns named in
+    ``[measurement]``; day 0 is the first run); append its SectionConfig and values."""
     from .recording import parse_date
 
     if "file" in t:
@@ -1769,6 +1755,10 @@ def _paper_example() -> str:
 
 
 EXAMPLE_TOML = _paper_example()
+
+
+#: the examples of :func:`write_example` (``railvti init-config --example``)
+EXAMPLES = ("paper", "recording")
 
 
 def write_example(path="study.toml", force: bool = False, example: str = "paper") -> list:
