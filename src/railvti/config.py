@@ -1773,35 +1773,40 @@ def write_example(path="study.toml", force: bool = False, example: str = "paper"
     """
     if example not in EXAMPLES:
         raise ValueError(f"example = {example!r}: the examples are {', '.join(map(repr, EXAMPLES))}")
+    import datetime
+    from importlib import resources
+
+    from .data.exports import EXAMPLE_DAYS, EXAMPLE_START_DATE, write_recording_exports
     from .data.synthetic import load_example_data
     from .io import write_measurements
-
-    from importlib import resources
 
     path = Path(path)
     if path.suffix.lower() != ".toml":
         path = path / "study.toml" if path.is_dir() or not path.suffix else path
-    if example == "recording":
-        return _write_recording_example(path, force)
     folder = path.parent
-    sections = list(load_example_data().values())
-    files = {s.name: folder / f"example_{s.name}.csv" for s in sections}
-    irr_files = {s.name: folder / f"example_rail_irregularity_{s.name}.csv" for s in sections}
-    targets = [path, *files.values(), *irr_files.values()]
-    if not force:
-        existing = [str(p) for p in targets if p.exists()]
-        if existing:
-            raise FileExistsError(", ".join(existing))
+    if example == "recording":
+        data = [folder / f"recording_{(EXAMPLE_START_DATE + datetime.timedelta(days=d)).isoformat()}.csv"
+                for d in EXAMPLE_DAYS]
+    else:
+        sections = list(load_example_data().values())
+        files = {s.name: folder / f"example_{s.name}.csv" for s in sections}
+        irr_files = {s.name: folder / f"example_rail_irregularity_{s.name}.csv" for s in sections}
+        data = [*files.values(), *irr_files.values()]
+    existing = [str(p) for p in [path, *data] if p.exists()]
+    if existing and not force:
+        raise FileExistsError(", ".join(existing))
     folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for sec in sections:
-        written.append(write_measurements(sec, files[sec.name]))
-    for name, f in irr_files.items():
-        written.append(atomic_write(f, resources.files("railvti.data").joinpath(f.name).read_text(encoding="utf-8")))
+    if example == "recording":
+        runs = write_recording_exports(folder)
+        items = "".join(f'    {{ file = "{Path(r["file"]).name}", date = "{r["date"]}" }},\n' for r in runs)
+        text = RECORDING_EXAMPLE_TOML.format(config_name=path.name, recordings=items)
+        return [atomic_write(path, text)] + [Path(r["file"]) for r in runs]
+    written = [write_measurements(sec, files[sec.name]) for sec in sections]
+    written += [atomic_write(f, resources.files("railvti.data").joinpath(f.name).read_text(encoding="utf-8"))
+                for f in irr_files.values()]
     text = EXAMPLE_TOML.format(config_name=path.name, usp=files["usp"].name, no_usp=files["no_usp"].name,
                                usp_irr=irr_files["usp"].name, no_usp_irr=irr_files["no_usp"].name)
-    written.insert(0, atomic_write(path, text))
-    return written
+    return [atomic_write(path, text)] + written
 
 
 
@@ -1856,25 +1861,4 @@ def _recording_example() -> str:
 
 
 RECORDING_EXAMPLE_TOML = _recording_example()
-
-
-def _write_recording_example(path: Path, force: bool) -> list:
-    """The config of :data:`RECORDING_EXAMPLE_TOML` and its generated exports, next to it."""
-    from .data.exports import EXAMPLE_DAYS, EXAMPLE_START_DATE
-
-    import datetime as _dt
-
-    folder = path.parent
-    dates = [EXAMPLE_START_DATE + _dt.timedelta(days=d) for d in EXAMPLE_DAYS]
-    targets = [path] + [folder / f"recording_{d.isoformat()}.csv" for d in dates]
-    if not force:
-        existing = [str(p) for p in targets if p.exists()]
-        if existing:
-            raise FileExistsError(", ".join(existing))
-    from .data.exports import write_recording_exports
-
-    runs = write_recording_exports(folder)
-    items = "".join(f'    {{ file = "{Path(r["file"]).name}", date = "{r["date"]}" }},\n' for r in runs)
-    text = RECORDING_EXAMPLE_TOML.format(config_name=path.name, recordings=items)
-    return [atomic_write(path, text)] + [Path(r["file"]) for r in runs]
 
