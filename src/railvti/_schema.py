@@ -271,8 +271,8 @@ _UNIT_SUFFIX = re.compile(r"_(kmh|s|mm|m|days|kN|kg|MN_per_m|kNs_per_m)$")
 
 
 class SI(SimpleNamespace):
-    """A table's values in SI, each named as its field without the unit (``speed_kmh`` ->
-    ``speed`` [m/s]), or its ``attr``; read-only."""
+    """A table's values in SI, each named as its field without the unit if it has one
+    (``speed_kmh`` -> ``speed`` [m/s]), or its ``attr``; read-only."""
 
     def __setattr__(self, key, value):
         raise AttributeError(f"{key}: a config is read-only")
@@ -289,7 +289,7 @@ def si(obj, **extra) -> SI:
         m = meta(type(obj), key)
         unit = m.get("unit", "")
         v = to_si(v, unit) if unit in UNITS and finite(v) is not None else tuple(v) if isinstance(v, list) else v
-        out[m.get("attr") or _UNIT_SUFFIX.sub("", key)] = v
+        out[m.get("attr") or (_UNIT_SUFFIX.sub("", key) if unit not in ("", "1") else key)] = v
     return SI(**{**out, **extra})
 
 

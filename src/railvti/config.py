@@ -582,6 +582,17 @@ def _columns(one: bool, pair: bool, text: str):
     return check
 
 
+def _tamping_days(v):
+    if not isinstance(v, list):
+        raise Refused("a list of days, e.g. [3650, 7300]")
+    for i, d in enumerate(v):
+        if finite(d) is None or d <= 0:
+            raise Refused("a tamping day must be a number of days > 0", f"[{i}] = {show(d)}: ")
+        if i and d <= v[i - 1]:
+            raise Refused("tamping days must be strictly increasing", f"[{i}] = {d:g} d: ")
+    return [float(d) for d in v]
+
+
 def _any(v):
     return v
 
@@ -758,7 +769,7 @@ _ILL_POSED = "allow_ill_posed_calibration"
 _RESIDUAL = ("the post-tamping residual is the fraction of the D1 standard deviation before tamping that remains, "
              "sigma_after = residual_offset_mm + residual * sigma_before")
 MAINTENANCE = table(
-    "maintenance", tamping_days=custom([], _any, "a list of days", doc="planned tampings [days]"),
+    "maintenance", tamping_days=custom([], _tamping_days, "a list of days", doc="planned tampings [days]"),
     automatic=flag(True, doc="tamp a sub-section when it reaches the intervention limit"),
     strategy=choice("subsection", {"subsection": "the sub-sections concerned alone", "section": "the whole section"},
                     doc="or \"section\": the whole section at once"),
@@ -1455,31 +1466,16 @@ def _forecast_tables(ck: _Checker, doc, run):
             ck.problems[i] = (fld, f"{msg}: {_RESIDUAL}")
     if m is None:
         return fc, mc, vals
-    days = m.tamping_days
-    if not isinstance(days, list):
-        ck.error("maintenance.tamping_days", f"maintenance.tamping_days = {show(days)}: a list of days, e.g. "
-                                             "[3650, 7300]")
-        days = []
-    horizon = f.years * 365.25 if f is not None else None
-    tdays = []
-    for i, d in enumerate(days):
-        v = finite(d)
-        if v is None or v <= 0:
-            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {show(d)}: a tamping day must "
-                                                 "be a number of days > 0")
-        elif horizon is not None and v > horizon + 1e-9:
-            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {v:g} d: outside the horizon "
+    horizon, tdays = f.years * 365.25 if f is not None else None, m.tamping_days
+    for i, d in enumerate(tdays if horizon is not None else ()):
+        if d > horizon + 1e-9:
+            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {d:g} d: outside the horizon "
                                                  f"(0, {horizon:g}] d of forecast.years = {f.years:g}")
-        elif tdays and v <= tdays[-1]:
-            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {v:g} d: tamping days must "
-                                                 "be strictly increasing")
-        else:
-            tdays.append(v)
     if m.strategy == "subsection" and tdays and limits is not None and not limits.has_level("alert"):
         ck.error("maintenance.strategy", "maintenance.strategy = 'subsection' with tamping_days tamps the "
                                          "sub-sections at or above the alert limit; there is no alert limit")
-    vals["maintenance"] = {**dump(m), "tamping_days": tdays}
-    mc = si(m, tamping_days=tuple(tdays))
+    vals["maintenance"] = dump(m)
+    mc = si(m)
     return fc, mc, vals
 
 
