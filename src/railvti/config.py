@@ -97,10 +97,8 @@ class SectionConfig:
         """The measurement files of the section (none for measurements given in memory)."""
         if self.data is not None:
             return []
-        if self.recordings:
-            return self.recording_files() + self.rail_irregularity_files()
-        return [self.path] + [self.base_dir / f if not Path(f).is_absolute() else Path(f)
-                              for _, f in self.geometry_files] + self.rail_irregularity_files()
+        runs = self.recording_files() if self.recordings else [self.path] + list(self._geometry_paths().values())
+        return runs + self.rail_irregularity_files()
 
     def rail_irregularity_files(self) -> list:
         """The rail irregularity file of the section, if it has one."""
@@ -109,7 +107,10 @@ class SectionConfig:
 
     def recording_files(self) -> list:
         """The recording-car exports of a section of recordings (resolved paths), by day."""
-        return [self.base_dir / f if not Path(f).is_absolute() else Path(f) for _, f, _ in self.recordings]
+        return [_path(self.base_dir, f) for _, f, _ in self.recordings]
+
+    def _geometry_paths(self) -> dict:
+        return {d: _path(self.base_dir, f) for d, f in self.geometry_files}
 
     def read(self):
         """The section's :class:`railvti.io.MeasuredSection` (raises MeasurementFileError)."""
@@ -121,10 +122,8 @@ class SectionConfig:
                                           name=self.name, interpolate_gaps=self.interpolate_gaps,
                                           dates=[w for _, _, w in self.recordings], **dict(self.recording_columns))
         from .io import read_measurements
-        geo = {d: (self.base_dir / f if not Path(f).is_absolute() else Path(f)) for d, f in self.geometry_files}
-        return read_measurements(self.path, self.name, spacing=self.spacing,
-                                 interpolate_gaps=self.interpolate_gaps, geometry_files=geo or None,
-                                 synchronise=self.synchronise)
+        return read_measurements(self.path, self.name, spacing=self.spacing, interpolate_gaps=self.interpolate_gaps,
+                                 geometry_files=self._geometry_paths() or None, synchronise=self.synchronise)
 
 
 @dataclass(frozen=True)
