@@ -30,8 +30,8 @@ import numpy as np
 import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
-from ._schema import (REQUIRED, SI, UNITS, Refused, si, sub, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
-                      number_fields, quantity, range_text, show, table, text, to_si, validate)
+from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, describe, dump, example_lines, finite, flag, hint,
+                      meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, validate)
 from ._store import atomic_write
 from .contact import shortest_contact_period
 from .initialisation import ASSUMED_STIFFNESS_MAX_COV
@@ -605,7 +605,8 @@ STUDY = table("study", name=text("railvti study"), description=text("", empty=Tr
 OUTPUT = table("output", folder=text("railvti-output", doc="NetCDF results, CSV tables, PNG figures, report.html"),
                figures=flag(True), report=flag(True), markdown=flag(False, doc="the tables also as Markdown (.md)"))
 TRAFFIC = table("traffic", mgt_per_day=quantity("mgt_per_day", "MGT/day", REQUIRED, doc="gross traffic"),
-                axle_load_t=quantity("axle_load_tonnes", "t", 21.0, scale=1.0, doc="axle load [t]; one pass = one axle"))
+                axle_load_t=quantity("axle_load_tonnes", "t", 21.0, scale=1.0,
+                                     doc="axle load [t]; one pass = one axle"))
 _BAND = ("must be two wavelengths [short, long] in m with 0 < short < long <= 1000 m (e.g. [3.0, 25.0] for "
          "recordings filtered to EN 13848 D1), or false")
 _POSITION = ("give the chainage column, e.g. \"position_m\" or \"chainage_km\" (the unit at the end of the name), "
@@ -632,7 +633,8 @@ MEASUREMENT = table(
     synchronise=flag(None, doc="align each section's runs with its first (odometer offset, scale, jumps: "
                                "railvti.synchronise); recordings are synchronised unless false"))
 _ASSUMED = dict(
-    assumed_stiffness_kN_per_mm=number(None, "kN/mm", 1.0, 2000.0, lo_incl=True, doc="support stiffness per sleeper [kN/mm], 1-2000"),
+    assumed_stiffness_kN_per_mm=number(None, "kN/mm", 1.0, 2000.0, lo_incl=True,
+                                       doc="support stiffness per sleeper [kN/mm], 1-2000"),
     assumed_deflection_mm=number(None, "mm", 0.01, 50.0, lo_incl=True,
                                  doc="or the deflection under the measurement load [mm], 0.01-50"),
     assumed_stiffness_cov=number(0.0, "1", 0.0, ASSUMED_STIFFNESS_MAX_COV, lo_incl=True,
@@ -654,8 +656,8 @@ TRACK = table(
                     doc="\"linear\" (the paper's spring-damper) or \"tensionless\" (pushes, never pulls)"),
     **_ASSUMED, **_TWO_LAYER)
 RUN = table(
-    "run", speed_kmh=custom(100.0, _speed_kmh, f"a number in km/h, {SPEED_RANGE_TEXT}", doc="vehicle speed [km/h] (5-500)",
-                            unit="km/h"),
+    "run", speed_kmh=custom(100.0, _speed_kmh, f"a number in km/h, {SPEED_RANGE_TEXT}",
+                            doc="vehicle speed [km/h] (5-500)", unit="km/h"),
     dt_s=number(1e-4, "s", 1e-6, 1e-2, lo_incl=True, doc="time step of a pass [s]; must resolve the wheel-rail "
                                                          "contact (about 3e-4 s or less)"),
     days=custom("measurements", _days, "'measurements', a horizon in days or a list of days",
@@ -669,12 +671,13 @@ RUN = table(
                                doc="length of the sub-sections of the quality ranges"))
 SECTION = table("section", name=text(), file=text(REQUIRED), spacing_m=number(
     None, "m", 0.3, 1.5, lo_incl=True, doc="sleeper grid [m]; default: the median step of position_m"),
-                interpolate_gaps=flag(False, doc="true: bridge steps > 1.5 spacings by linear interpolation"), geometry_files=custom((), _geometry_files, "a table day = file"),
+                interpolate_gaps=flag(False, doc="true: bridge steps > 1.5 spacings by linear interpolation"),
+                geometry_files=custom((), _geometry_files, "a table day = file"),
                 rail_irregularity=custom(None, _any, "a table"))
 RECORDING = table("recording", file=text(REQUIRED), date=custom(None, _any, "a date"),
                   day=number(None, "d", 0.0, 1e5, lo_incl=True))
-RECORDING_SECTION = table("section", name=text(), recordings=sub(
-    RECORDING, REQUIRED, many=True, what="a list of tables [{ file = \"run1.csv\", date = \"2017-01-10\" }, ...], one per run"),
+RECORDING_SECTION = table("section", name=text(), recordings=sub(RECORDING, REQUIRED, many=True, what=(
+    "a list of tables [{ file = \"run1.csv\", date = \"2017-01-10\" }, ...], one per run")),
                           spacing_m=number(REQUIRED, "m", 0.3, 1.5, lo_incl=True), interpolate_gaps=flag(False),
                           rail_irregularity=custom(None, _any, "a table"))
 WELDS = table("welds", spacing_m=number(REQUIRED, "m", 0.0, 10000.0), depth_mm=quantity("weld_depth", "mm", REQUIRED),
@@ -689,7 +692,8 @@ RAIL_IRREGULARITY = table(
                     doc="\"german\" (level = \"low\" | \"high\") or \"sato\" (coefficient_rad2 = ...)"),
     level=custom(None, _any, "'low' or 'high'"), coefficient_rad2=number(None, "rad^2", 0.0, 1e-5),
     band_m=custom([0.1, 3.0], _pair(0.0, 25.0, "must be two wavelengths [short, long] in m with 0 < short < long "
-                                               "<= 25 m (default [0.1, 3.0])"), "[short, long] in m", doc="wavelengths [m]"),
+                                               "<= 25 m (default [0.1, 3.0])"), "[short, long] in m",
+                  doc="wavelengths [m]"),
     rms_mm=quantity("rail_irregularity", "mm", doc="optional: rescale the profile to this rms"),
     seed=custom(0, _seed, "a whole number >= 0", doc="section i (0, 1, ...) gets the realisation of seed + i"),
     sample_spacing_m=number(0.01, "m", 0.0, 0.05), welds=sub(WELDS, many=True, one=True))
@@ -774,8 +778,8 @@ MAINTENANCE = table(
                     doc="or \"section\": the whole section at once"),
     residual=number(REQUIRED, "1", 0.0, 1.0, doc="after tamping: sigma_after = residual_offset_mm + residual * "
                                                  "sigma_before, (0, 1];"),
-    residual_offset_mm=quantity("tamping_offset", "mm", 0.0, attr="offset", doc="these are your track's and tamping machine's: "
-                                                                 "there is no default"),
+    residual_offset_mm=quantity("tamping_offset", "mm", 0.0, attr="offset",
+                                doc="these are your track's and tamping machine's: there is no default"),
     ramp_m=number(10.0, "m", 0.0, 200.0, lo_incl=True, doc="length of the run-in between a tamped and an untamped "
                                                            "sub-section"))
 _TABLES = {"study": STUDY, "section": SECTION, "measurement": MEASUREMENT, "track": TRACK,
@@ -1674,8 +1678,8 @@ def _paper_example() -> str:
         _c("railvti study configuration (TOML). Run it with:   railvti run @config_name@",
            "Units are in the key names; relative paths are relative to this file's folder.",
            "Rerunning the same command after an interruption resumes where the run stopped."),
-        ["", "[study]"], E(STUDY, {"name": "example study", "description": "The bundled SYNTHETIC example data: two "
-                                                                           "sections, with and without under-sleeper pads"}),
+        ["", "[study]"], E(STUDY, {"name": "example study", "description": (
+            "The bundled SYNTHETIC example data: two sections, with and without under-sleeper pads")}),
         [""], _c("One [[section]] per measured section. The file has the columns",
                  "  position_m, deflection_mm, geometry_day000_mm, geometry_day021_mm, ...",
                  "(one geometry column per recording-car run; the first run initialises the track).",
@@ -1727,7 +1731,8 @@ def _paper_example() -> str:
            "(first to last axle) before the first sleeper to 6 m plus its length after the last: a rail",
            "irregularity file must cover that (the example's files cover 30 m and 6 m, the 1/8 car's), or",
            "generate the profile ([rail_irregularity] spectrum = ...), which covers every vehicle."),
-        ["", "[settlement]"], E(law, {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6, "method": "synchronised"}),
+        ["", "[settlement]"], E(law, {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6,
+                                      "method": "synchronised"}),
         ["", "[variants]                    # optional: the same study for other rails / vehicles (paper Tables 3 "
              "and 4)"],
         E(VARIANTS, {"rails": ["rail_a", "UIC60", "rail_b"], "vehicles": ["vehicle_a", "locomotive", "vehicle_b"]},
@@ -1845,7 +1850,8 @@ def _recording_example() -> str:
           assumed_deflection_mm="a typical deflection of ballasted track without pads",
           assumed_stiffness_cov="the stiffness varies from sleeper to sleeper by about this much ...",
           assumed_stiffness_correlation_length_m="... over a few sleepers"),
-        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}), ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}),
+        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}),
+        ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}),
         ["", "[run]"], E(RUN, {"speed_kmh": 100.0, "dt_s": 1e-4, "days": "measurements"},
                          days="predict the days of the runs"),
         ["", "[traffic]"], E(TRAFFIC, {"mgt_per_day": 0.07, "axle_load_t": 21.0}),
