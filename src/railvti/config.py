@@ -35,7 +35,7 @@ from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, describe, du
 from ._store import atomic_write
 from .contact import shortest_contact_period
 from .initialisation import ASSUMED_STIFFNESS_MAX_COV
-from .integrator import LEAD_IN_CLEAR, LEAD_OUT, axle_span, wheel_range
+from .integrator import LEAD_IN_CLEAR, LEAD_OUT, axle_span
 from .settlement import LAWS
 from .track import Rail
 from .traffic import Traffic, TrafficClass, TrafficMix
