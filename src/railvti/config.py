@@ -491,10 +491,7 @@ def _days(v):
     if not v or bad:
         raise Refused("a list of days must hold numbers >= 0 and <= 36500 d"
                       + (f" ({bad[0]!r} is not)" if bad else " (it is empty)"))
-    dd = [float(d) for d in v]
-    for i in range(1, len(dd)):
-        if dd[i] <= dd[i - 1]:
-            raise Refused(f"days must be strictly increasing (previous {dd[i - 1]!r} d)", f"[{i}] = {dd[i]!r} d: ")
+    dd = _increasing([float(d) for d in v], "days")
     if dd[-1] <= 0:
         raise Refused("needs a day > 0 d")
     return dd
@@ -587,9 +584,14 @@ def _tamping_days(v):
     for i, d in enumerate(v):
         if finite(d) is None or d <= 0:
             raise Refused("a tamping day must be a number of days > 0", f"[{i}] = {show(d)}: ")
-        if i and d <= v[i - 1]:
-            raise Refused("tamping days must be strictly increasing", f"[{i}] = {d:g} d: ")
-    return [float(d) for d in v]
+    return _increasing([float(d) for d in v], "tamping days")
+
+
+def _increasing(days: list, what: str) -> list:
+    for i in range(1, len(days)):
+        if days[i] <= days[i - 1]:
+            raise Refused(f"{what} must be strictly increasing (previous {days[i - 1]!r} d)", f"[{i}] = {days[i]!r} d: ")
+    return days
 
 
 def _any(v):
