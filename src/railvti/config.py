@@ -590,7 +590,8 @@ def _tamping_days(v):
 def _increasing(days: list, what: str) -> list:
     for i in range(1, len(days)):
         if days[i] <= days[i - 1]:
-            raise Refused(f"{what} must be strictly increasing (previous {days[i - 1]!r} d)", f"[{i}] = {days[i]!r} d: ")
+            raise Refused(f"{what} must be strictly increasing (previous {days[i - 1]!r} d)",
+                          f"[{i}] = {days[i]!r} d: ")
     return days
 
 
