@@ -1,35 +1,21 @@
 """Study configuration: one TOML file describes a whole study (``railvti run study.toml``).
 
-Every field is validated before any computation starts. The tables are declared once, below
-(:data:`STUDY`, :data:`SECTION`, :data:`MEASUREMENT`, :data:`TRACK`, :data:`RAIL_IRREGULARITY`,
-:data:`RAIL_TABLE`, :data:`VEHICLE_TABLE`, :data:`RUN`, :data:`TRAFFIC`, :data:`TRAFFIC_CLASS`,
-the settlement laws of :data:`railvti.settlement.LAWS`, :data:`VARIANTS`, :data:`FORECAST`,
-:data:`MAINTENANCE`, :data:`OUTPUT`), with :mod:`railvti._schema`: each field's type, unit,
-range, choices, default and description. From them come the messages (the field as its TOML
-path, the value, what is allowed; a "did you mean" for an unknown key), the normalised values
-of :meth:`StudyConfig.to_toml` and the example config (``railvti init-config``,
-:data:`EXAMPLE_TOML`). The functions of this module add the rules between fields. All unit
-conversions to SI happen in one place, :data:`UNITS` / :func:`to_si`: the config objects
-(:class:`StudyConfig` and its parts) hold SI values only (m, s, N, kg, m/s).
+Every table is declared once, below, with :mod:`railvti._schema`: each field's type, unit,
+range, choices, default and description (the settlement laws' from
+:data:`railvti.settlement.LAWS`). From the declarations come the messages (the field as its TOML
+path, the value, what is allowed), the normalised values of :meth:`StudyConfig.to_toml`, the
+example config (``railvti init-config``, :data:`EXAMPLE_TOML`) and the one conversion to SI
+(:func:`railvti._schema.si`): the config objects hold SI values only. The functions of this
+module add the rules between fields. Relative paths are relative to the config file's folder.
 
-A traffic mix (``[[traffic]]``) replaces ``[vehicle]``, ``run.speed_kmh`` and ``[traffic]``;
-a section of recording-car exports gives ``recordings`` instead of ``file``; ``[forecast]`` and
-``[maintenance]`` make it a maintenance forecast.
+A traffic mix (``[[traffic]]``, :class:`railvti.TrafficMix`) replaces ``[vehicle]``,
+``run.speed_kmh`` and ``[traffic]``: rail variants run the whole mix, vehicle variants are
+refused, the calibration of ``s`` runs the whole mix. A section of recording-car exports gives
+``recordings`` instead of ``file``; ``[forecast]`` and ``[maintenance]`` make a maintenance
+forecast. ``railvti run`` without a config file runs :func:`builtin_config`.
 
-Relative paths (section files, output folder) are relative to the folder of the config file.
-
-The settlement laws, their parameters, units, ranges and defaults are those of the registry
-:data:`railvti.settlement.LAWS`. ``railvti run`` without a config file runs
-:func:`builtin_config`: the example study on the bundled synthetic sections.
-
-A traffic mix (``[[traffic]]``) runs one pass per class and settlement update
-(:class:`railvti.TrafficMix`, docs/theory.md "Traffic"). Its rail variants run the whole mix on
-each rail; vehicle variants are refused (a mix names its vehicles; compare fleets as studies of
-their own); the calibration of ``s`` runs the whole mix (each axle one load cycle).
-
-Extending the schema: a new table (e.g. a rail irregularity, a support model, a maintenance plan) is validated here into a field of :class:`StudyConfig`, and used in
-one place of the pipeline, :func:`railvti.runner.section_result`, which builds every track and
-runs every loop of a study.
+A new table is validated here into a field of :class:`StudyConfig` and used in one place of the
+pipeline, :func:`railvti.runner.section_result`, which builds every track and runs every loop.
 """
 from __future__ import annotations
 
@@ -44,22 +30,20 @@ import numpy as np
 import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
-from ._schema import (REQUIRED, UNITS, Refused, choice, custom, describe, dump, example_lines, finite, flag, hint, meta, number,
-                      number_fields, quantity, range_text, show, table, text, to_si, validate)
+from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, describe, dump, example_lines, finite, flag, hint,
+                      meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, validate)
 from ._store import atomic_write
-from .contact import contact_period as _wheel_contact_period
+from .contact import shortest_contact_period
 from .initialisation import ASSUMED_STIFFNESS_MAX_COV
-from .integrator import LEAD_IN_CLEAR, LEAD_OUT, axle_span, wheel_range
+from .integrator import LEAD_IN_CLEAR, LEAD_OUT, axle_span
 from .settlement import LAWS
 from .track import Rail
 from .traffic import Traffic, TrafficClass, TrafficMix
 from .vehicle import Car, Train, Vehicle
 
-__all__ = ["ConfigError", "StudyConfig", "SectionConfig", "RunConfig", "SettlementConfig", "ForecastConfig",
-           "MaintenanceConfig",
-           "VariantConfig", "OutputConfig", "load_config", "loads", "from_dict", "builtin_config",
-           "write_example", "to_si", "UNITS", "EXAMPLE_TOML", "contact_period", "RailIrregularityConfig",
-           "WeldConfig", "PASS_LEAD_IN", "PASS_LEAD_OUT", "TrafficClassConfig", "CAR_PRESETS"]
+__all__ = ["ConfigError", "StudyConfig", "SectionConfig", "SettlementConfig", "VariantConfig", "load_config", "loads",
+           "from_dict", "builtin_config", "write_example", "to_si", "UNITS", "EXAMPLE_TOML", "contact_period",
+           "RailIrregularityConfig", "PASS_LEAD_IN", "PASS_LEAD_OUT", "TrafficClassConfig", "CAR_PRESETS"]
 
 MIN_SLEEPERS = 20
 SECTION_TABLE = "section"
@@ -68,24 +52,8 @@ SECTION_TABLE = "section"
 def contact_period(vehicle) -> tuple[float, float]:
     """Period [s] of the wheel on the linearised Hertz contact spring, and that stiffness [N/m]
     (:func:`railvti.contact.contact_period`). A :class:`~railvti.Car` or :class:`~railvti.Train`:
-    the shortest period of its wheels (each car's wheel mass and radius at its largest static
-    wheel load)."""
-    return _shortest_contact_period(vehicle)[0]
-
-
-def _shortest_contact_period(vehicle):
-    """``((period, k_H), (wheel mass, radius, load))`` of the wheel with the shortest period."""
-    return min(((_wheel_contact_period(*w), w) for w in _wheels(vehicle)), key=lambda pw: pw[0][0])
-
-
-def _wheels(vehicle) -> list:
-    """``[(wheel mass [kg], radius [m], static wheel load [N])]``: one per 1/8 car or car."""
-    if isinstance(vehicle, Vehicle):
-        return [(vehicle.wheel_mass, vehicle.wheel_radius, vehicle.static_wheel_load)]
-    cars = vehicle.cars if isinstance(vehicle, Train) else (vehicle,)
-    return [(c.wheel_mass, c.wheel_radius, float(np.max(c.static_wheel_loads))) for c in cars]
-
-
+    the shortest period of its wheels (:func:`railvti.contact.shortest_contact_period`)."""
+    return shortest_contact_period(vehicle)[0]
 
 
 class ConfigError(ValueError):
@@ -118,7 +86,7 @@ class SectionConfig:
     data: object = field(default=None, compare=False, repr=False)  # a MeasuredSection given in memory
     rail_irregularity: object = None  # RailIrregularityConfig or None
     recordings: tuple = ()          # ((day, file as written, ISO date or None), ...): recording-car exports
-    recording_columns: object = None  # RecordingColumns of [measurement] (sections of recordings)
+    recording_columns: tuple = ()   # ((keyword, value), ...) of railvti.read_recording_section: [measurement]
     synchronise: bool = False       # [measurement] synchronise = true: align the runs (railvti.synchronise)
 
     @property
@@ -129,10 +97,8 @@ class SectionConfig:
         """The measurement files of the section (none for measurements given in memory)."""
         if self.data is not None:
             return []
-        if self.recordings:
-            return self.recording_files() + self.rail_irregularity_files()
-        return [self.path] + [self.base_dir / f if not Path(f).is_absolute() else Path(f)
-                              for _, f in self.geometry_files] + self.rail_irregularity_files()
+        runs = self.recording_files() if self.recordings else [self.path] + list(self._geometry_paths().values())
+        return runs + self.rail_irregularity_files()
 
     def rail_irregularity_files(self) -> list:
         """The rail irregularity file of the section, if it has one."""
@@ -141,47 +107,23 @@ class SectionConfig:
 
     def recording_files(self) -> list:
         """The recording-car exports of a section of recordings (resolved paths), by day."""
-        return [self.base_dir / f if not Path(f).is_absolute() else Path(f) for _, f, _ in self.recordings]
+        return [_path(self.base_dir, f) for _, f, _ in self.recordings]
+
+    def _geometry_paths(self) -> dict:
+        return {d: _path(self.base_dir, f) for d, f in self.geometry_files}
 
     def read(self):
         """The section's :class:`railvti.io.MeasuredSection` (raises MeasurementFileError)."""
         if self.data is not None:
             return self.data
         if self.recordings:
-            return _read_recording_section(self)
+            from .recording import read_recording_section
+            return read_recording_section(self.recording_files(), [d for d, _, _ in self.recordings], self.spacing,
+                                          name=self.name, interpolate_gaps=self.interpolate_gaps,
+                                          dates=[w for _, _, w in self.recordings], **dict(self.recording_columns))
         from .io import read_measurements
-        geo = {d: (self.base_dir / f if not Path(f).is_absolute() else Path(f)) for d, f in self.geometry_files}
-        return read_measurements(self.path, self.name, spacing=self.spacing,
-                                 interpolate_gaps=self.interpolate_gaps, geometry_files=geo or None,
-                                 synchronise=self.synchronise)
-
-
-@dataclass(frozen=True)
-class RunConfig:
-    """Loop settings, SI: ``speed`` [m/s], ``dt`` [s], ``max_increment`` [m], ``subsection_length`` [m].
-
-    ``days``: ``None`` = the measurement days; a float = horizon (the measurement days up to it and
-    the horizon itself); a tuple = exactly these output days (day 0 is always added).
-    ``updates``: ``"days"``, ``"auto"`` or a number of days.
-    """
-
-    speed: float = 100 / 3.6
-    dt: float = 1e-4
-    days: float | tuple | None = None
-    updates: str | float = "days"
-    max_increment: float = 5e-5
-    subsection_length: float = 200.0
-
-    def output_days(self, measurement_days) -> np.ndarray:
-        """Output days of one section [d] (relative to its first measurement run)."""
-        m = np.asarray(measurement_days, float)
-        m = m - m[0]
-        if self.days is None:
-            return m
-        if isinstance(self.days, tuple):
-            d = np.asarray(self.days, float)
-            return d if d[0] == 0 else np.concatenate([[0.0], d])
-        return np.union1d(m[m <= self.days], [float(self.days)])
+        return read_measurements(self.path, self.name, spacing=self.spacing, interpolate_gaps=self.interpolate_gaps,
+                                 geometry_files=self._geometry_paths() or None, synchronise=self.synchronise)
 
 
 @dataclass(frozen=True)
@@ -282,15 +224,6 @@ class TrafficClassConfig:
 
 
 @dataclass(frozen=True)
-class OutputConfig:
-    folder: Path
-    folder_text: str = "railvti-output"
-    figures: bool = True
-    report: bool = True
-    markdown: bool = False          # the tables also as Markdown (.md) files
-
-
-@dataclass(frozen=True)
 class StudyConfig:
     """A validated study, SI units. Build with :func:`load_config` or :func:`loads`."""
 
@@ -299,26 +232,27 @@ class StudyConfig:
     sections: tuple
     rail: Rail
     vehicle: Vehicle | None          # None for a traffic mix ([[traffic]])
-    run: RunConfig
+    run: SI                          # [run] in SI (speed [m/s], dt, days, updates, max_increment, ...)
     traffic: Traffic | None          # None for a traffic mix
     settlement: SettlementConfig
     measurement_load: float          # [N]
     smoothing: float | None          # [m]
     support_damping: float           # [N s/m]
     variants: tuple                  # VariantConfig of kind rail/vehicle/s_map (the base excluded)
-    output: OutputConfig
+    output: SI                       # [output]: folder (resolved), folder_text, figures, report, markdown
     base_dir: Path = field(default=Path("."), compare=False)
     source: str = field(default="<string>", compare=False)
     values: dict = field(default_factory=dict, compare=False, repr=False)
     warnings: tuple = field(default=(), compare=False, repr=False)
-    forecast: object = None          # ForecastConfig of [forecast], or None
-    maintenance: object = None       # MaintenanceConfig of [maintenance], or None
+    forecast: SI | None = None       # [forecast] in SI, with its QualityLimits (limits), or None
+    maintenance: SI | None = None    # [maintenance] in SI (residual, offset [m], ramp, ...), or None
     supports: str = "linear"         # the support model of every track ([track] supports)
     geometry_band: tuple | None = None  # [m] wavelength band of the recorded geometry, or None
     traffic_classes: tuple = ()      # TrafficClassConfig of [[traffic]]: a traffic mix (then vehicle and
                                      # traffic are None and run.speed is the highest class speed)
     assumed_stiffness: object = None  # AssumedStiffness of [track] assumed_*, for sections without deflection
-    two_layer: object = None         # TwoLayerConfig of [track] model = "two-layer", or None
+    two_layer: object = None         # railvti.sleeper.TwoLayer of [track] model = "two-layer", or None
+    usp_stiffness: float | None = None  # [N/m] per rail seat of [track.usp] (railvti.sleeper.usp_stiffness)
 
     @property
     def traffic_mix(self) -> TrafficMix | None:
@@ -423,7 +357,30 @@ class StudyConfig:
         ``sections``: :meth:`read_sections`. Raises ConfigError naming the field; the
         plausibility warning of a profile (rms of several mm in 0.1-3 m) is a RuntimeWarning
         naming the field."""
-        return _study_rail_irregularities(self, sections, span)
+        import warnings
+
+        from .io import MeasurementFileError
+        problems, out = [], []
+        vehicle = None
+        if span is None and self.max_axle_span > 0:
+            c = max(self.traffic_classes, key=lambda c: axle_span(c.vehicle))
+            vehicle = f"{c.field} ({c.name!r})"  # the class of the longest axle span
+        for i, (sc, sec) in enumerate(zip(self.sections, sections)):
+            irr, where = sc.rail_irregularity, f"section[{i}] ({sc.name!r})"
+            try:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    out.append(irr and irr.build(sec, self.max_axle_span if span is None else span, vehicle))
+            except (MeasurementFileError, ValueError) as exc:
+                problems.append((f"{irr.field}.file" if irr.file is not None else irr.field,
+                                 f"{irr.describe()} ({where}): {exc}"))
+                out.append(None)
+                continue
+            for w in caught:
+                warnings.warn(f"{irr.describe()} ({where}): {w.message}", RuntimeWarning, stacklevel=2)
+        if problems:
+            raise ConfigError(self.source, problems)
+        return out
 
 
 def _axle_spacing_problems(cfg: StudyConfig, sec, where: str) -> list:
@@ -437,44 +394,6 @@ def _axle_spacing_problems(cfg: StudyConfig, sec, where: str) -> list:
                                  f"({sec.spacing:g} m); neighbouring axles must be at least one sleeper spacing apart"))
                 break
     return out
-
-
-def _study_rail_irregularities(cfg: StudyConfig, sections, span: float | None = None) -> list:
-    """:meth:`StudyConfig.rail_irregularities`."""
-    import warnings
-
-    from .io import MeasurementFileError
-    problems, out = [], []
-    for i, (sc, sec) in enumerate(zip(cfg.sections, sections)):
-        irr_cfg = sc.rail_irregularity
-        if irr_cfg is None:
-            out.append(None)
-            continue
-        where = f"section[{i}] ({sc.name!r})"
-        fld = f"{irr_cfg.field}.file" if irr_cfg.file is not None else irr_cfg.field
-        try:
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always")
-                irr = irr_cfg.build(sec, cfg.max_axle_span if span is None else span,
-                                    vehicle=_longest_vehicle(cfg) if span is None else None)
-        except (MeasurementFileError, ValueError) as exc:
-            problems.append((fld, f"{irr_cfg.describe()} ({where}): {exc}"))
-            out.append(None)
-            continue
-        for w in caught:
-            warnings.warn(f"{irr_cfg.describe()} ({where}): {w.message}", RuntimeWarning, stacklevel=3)
-        out.append(irr)
-    if problems:
-        raise ConfigError(cfg.source, problems)
-    return out
-
-
-def _longest_vehicle(cfg: StudyConfig) -> str | None:
-    """The config's words for the traffic class with the longest axle span (None: all 1/8 cars)."""
-    if cfg.max_axle_span <= 0:
-        return None
-    c = max(cfg.traffic_classes, key=lambda c: axle_span(c.vehicle))
-    return f"{c.field} ({c.name!r})"
 
 
 def slugify(name: str) -> str:
@@ -491,18 +410,6 @@ RAIL_IRREGULARITY_TABLE = "rail_irregularity"
 #: last (the defaults of railvti.simulate_pass, which the study never changes; a vehicle with
 #: several axles adds its axle span to both, see railvti.integrator.wheel_range)
 PASS_LEAD_IN, PASS_LEAD_OUT = LEAD_IN_CLEAR, LEAD_OUT
-
-
-@dataclass(frozen=True)
-class WeldConfig:
-    """Welds of a rail irregularity, SI: ``spacing``, ``depth``, ``length`` [m], ``first`` [m]
-    (chainage of the measurement file, or None: half a spacing after the profile's start)."""
-
-    spacing: float
-    depth: float
-    length: float
-    kind: str = "dip"
-    first: float | None = None
 
 
 @dataclass(frozen=True)
@@ -535,153 +442,13 @@ class RailIrregularityConfig:
         return f"{self.field}.welds"
 
     def build(self, measured, span: float = 0.0, vehicle: str | None = None):
-        """The section's :class:`~railvti.RailIrregularity` in track coordinates, covering the
-        wheel range of a pass of vehicles up to ``span`` [m] from first to last axle
-        (:func:`railvti.integrator.wheel_range`: :data:`PASS_LEAD_IN` + span before the first
-        sleeper to :data:`PASS_LEAD_OUT` + span after the last); ``vehicle`` names the vehicle
-        of that span in messages.
-
-        Raises ValueError (a file that does not cover that range, with the range it needs) or
-        :class:`railvti.io.MeasurementFileError` (a bad file). The plausibility warning of
-        :class:`~railvti.RailIrregularity` is raised once, for the whole profile.
-        """
-        import functools
-        import operator
-        import warnings
-
-        from .rail_irregularity import RailIrregularity
-
-        x0 = float(measured.positions[0])
-        last = x0 + (measured.n_sleepers - 1) * measured.spacing
-        before, after = wheel_range(0.0, span)  # relative to the first and the last sleeper
-        start, end = x0 + before, last + after
-        parts = []
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)  # judged once, on the sum below
-            if self.path is not None:
-                irr = RailIrregularity.from_file(self.path)
-                if span:
-                    runs = (f"{vehicle or 'the longest vehicle'} is {span:g} m long from its first to its last "
-                            f"axle; its pass runs from {x0 - start:g} m before the first sleeper (the lead-in of "
-                            f"{PASS_LEAD_IN:g} m plus its length) to {end - last:g} m after the last")
-                else:
-                    runs = f"a pass runs from {x0 - start:g} m before its first sleeper to {end - last:g} m after its last"
-                irr.check_covers(start, end, what=f"section {measured.name!r} (position_m {x0:g} to {last:g} m; {runs})")
-                parts.append(irr)
-            elif self.spectrum is not None:
-                parts.append(RailIrregularity.from_spectrum(
-                    start, end, spectrum=self.spectrum, level=self.level, band=self.band,
-                    spacing=self.sample_spacing, rms=self.rms, seed=self.seed))
-            for w in self.welds:
-                parts.append(RailIrregularity.welds(start, end, spacing=w.spacing, depth=w.depth, length=w.length,
-                                                    kind=w.kind, first=w.first, sample_spacing=self.sample_spacing))
-            total = functools.reduce(operator.add, parts)
-        shift = f", shifted by {-x0:g} m to the first sleeper" if x0 else ""
-        return RailIrregularity(total.position - x0 if x0 else total.position, total.elevation,
-                                name=f"{measured.name}: rail irregularity", source=total.source + shift)
-
-
-# --------------------------------------------------------------------------- track model: two layers
-
-
-@dataclass(frozen=True)
-class TwoLayerConfig:
-    """``[track] model = "two-layer"``: the rail pad and sleeper of every track (``two_layer``, a
-    :class:`railvti.sleeper.TwoLayer`) and, optionally, under-sleeper pads ``[track.usp]``
-    (``usp_stiffness`` [N/m] per rail seat, :func:`railvti.sleeper.usp_stiffness`; None without).
-    The layer below the sleeper is fitted to the measurements, USP included: a layer stiffer
-    than the USP alone cannot be, and the study says so."""
-
-    two_layer: object
-    usp_stiffness: float | None = None
-
-
-# --------------------------------------------------------------------------- forecast, maintenance
-
-_LIMIT_KEYS = {f"{lv}_{ix}_mm": (lv, ix) for lv in ("alert", "intervention", "immediate_action")
-               for ix in ("sigma", "peak")}
-
-
-@dataclass(frozen=True)
-class ForecastConfig:
-    """``[forecast]``, SI: ``years`` of 365.25 d, output every ``output_interval`` [d], the
-    :class:`railvti.limits.QualityLimits` [m], and the Monte Carlo band (``band_realisations``
-    0: none; ``band_relative_std`` None: the calibration's ``s_std / s``); ``stop_when_invalid``:
-    end each section's run where it leaves its model's range (:func:`railvti.simulate`);
-    ``limit_set``: the shipped limits the speed class selects ("en13848_5" or "trafikverket")."""
-
-    years: float
-    output_interval: float
-    limits: object
-    band_realisations: int = 0
-    band_seed: int = 1
-    band_percentiles: tuple = (5.0, 95.0)
-    band_relative_std: float | None = None
-    band_settlement_cov: float = 0.0
-    band_correlation_length: float = 0.0
-    extrapolate: bool = False
-    allow_ill_posed_calibration: bool = False  # an intervention plan on a calibration flagged ill-posed
-    stop_when_invalid: bool = False
-    limit_set: str = "en13848_5"
-
-    @property
-    def horizon(self) -> float:
-        """Horizon [d]."""
-        return self.years * 365.25
-
-    def output_days(self, measurement_days) -> np.ndarray:
-        """Output days [d]: every ``output_interval`` up to the horizon, the horizon and the
-        measurement days within it."""
-        m = np.asarray(measurement_days, float)
-        m = m - m[0]
-        H = self.horizon
-        return np.union1d(np.union1d(np.arange(0.0, H, self.output_interval), [H]), m[m <= H])
-
-
-@dataclass(frozen=True)
-class MaintenanceConfig:
-    """``[maintenance]``, SI: planned ``tamping_days`` [d], ``automatic`` tamping at the
-    intervention limit, ``strategy``, and the post-tamping model ``residual`` [-], ``offset``
-    [m], ``ramp`` [m] (:class:`railvti.maintenance.PostTamping`)."""
-
-    residual: float
-    offset: float = 0.0
-    ramp: float = 10.0
-    tamping_days: tuple = ()
-    automatic: bool = True
-    strategy: str = "subsection"
-
-    def build(self, limits, subsection_length: float):
-        """The :class:`railvti.maintenance.Maintenance` plan."""
-        from .maintenance import Maintenance, PostTamping
-        return Maintenance(PostTamping(self.residual, self.offset, self.ramp), tamping_days=self.tamping_days,
-                           limits=limits, automatic=self.automatic, strategy=self.strategy,
-                           subsection_length=subsection_length)
-
-
-
-# --------------------------------------------------------------------------- sections of recording-car exports
-# [[section]] recordings = [{ file = "...", date = "2017-01-10" }, ...] instead of file: one export per
-# run (railvti.read_recording), its columns named in [measurement] position_columns, level_column and
-# rail_columns. Dates become days, day 0 = the section's first recording; the runs are synchronised
-# (railvti.synchronise; unless [measurement] synchronise = false) and resampled to the sleeper grid.
-_RECORDING_KEYS = ("position_columns", "level_column", "rail_columns")
-#: the examples of :func:`write_example` (``railvti init-config --example``)
-EXAMPLES = ("paper", "recording")
-
-
-@dataclass(frozen=True)
-class RecordingColumns:
-    """How the exports of a section of recordings are read (``[measurement]``, see
-    :func:`railvti.read_recording`): ``position`` a column name or a (km, m) pair, ``level`` a
-    column name or ``"mean"`` of ``rails`` (left, right); ``synchronise`` the runs."""
-
-    position: object = "position_m"
-    level: str = "geometry_mm"
-    rails: tuple | None = None
-    synchronise: bool = True
-
-
+        """The section's :class:`~railvti.RailIrregularity` in track coordinates
+        (:func:`railvti.rail_irregularity.section_rail_irregularity`)."""
+        from .rail_irregularity import section_rail_irregularity
+        spectrum = None if self.spectrum is None else dict(spectrum=self.spectrum, level=self.level, band=self.band,
+                                                             rms=self.rms, seed=self.seed)
+        return section_rail_irregularity(measured, span, file=self.path, spectrum=spectrum, vehicle=vehicle,
+                                         welds=[vars(w) for w in self.welds], sample_spacing=self.sample_spacing)
 
 
 # --------------------------------------------------------------------------- field checks of their own form
@@ -724,10 +491,7 @@ def _days(v):
     if not v or bad:
         raise Refused("a list of days must hold numbers >= 0 and <= 36500 d"
                       + (f" ({bad[0]!r} is not)" if bad else " (it is empty)"))
-    dd = [float(d) for d in v]
-    for i in range(1, len(dd)):
-        if dd[i] <= dd[i - 1]:
-            raise Refused(f"days must be strictly increasing (previous {dd[i - 1]!r} d)", f"[{i}] = {dd[i]!r} d: ")
+    dd = _increasing([float(d) for d in v], "days")
     if dd[-1] <= 0:
         raise Refused("needs a day > 0 d")
     return dd
@@ -814,6 +578,23 @@ def _columns(one: bool, pair: bool, text: str):
     return check
 
 
+def _tamping_days(v):
+    if not isinstance(v, list):
+        raise Refused("a list of days, e.g. [3650, 7300]")
+    for i, d in enumerate(v):
+        if finite(d) is None or d <= 0:
+            raise Refused("a tamping day must be a number of days > 0", f"[{i}] = {show(d)}: ")
+    return _increasing([float(d) for d in v], "tamping days")
+
+
+def _increasing(days: list, what: str) -> list:
+    for i in range(1, len(days)):
+        if days[i] <= days[i - 1]:
+            raise Refused(f"{what} must be strictly increasing (previous {days[i - 1]!r} d)",
+                          f"[{i}] = {days[i]!r} d: ")
+    return days
+
+
 def _any(v):
     return v
 
@@ -827,7 +608,8 @@ STUDY = table("study", name=text("railvti study"), description=text("", empty=Tr
 OUTPUT = table("output", folder=text("railvti-output", doc="NetCDF results, CSV tables, PNG figures, report.html"),
                figures=flag(True), report=flag(True), markdown=flag(False, doc="the tables also as Markdown (.md)"))
 TRAFFIC = table("traffic", mgt_per_day=quantity("mgt_per_day", "MGT/day", REQUIRED, doc="gross traffic"),
-                axle_load_t=quantity("axle_load_tonnes", "t", 21.0, scale=1.0, doc="axle load [t]; one pass = one axle"))
+                axle_load_t=quantity("axle_load_tonnes", "t", 21.0, scale=1.0,
+                                     doc="axle load [t]; one pass = one axle"))
 _BAND = ("must be two wavelengths [short, long] in m with 0 < short < long <= 1000 m (e.g. [3.0, 25.0] for "
          "recordings filtered to EN 13848 D1), or false")
 _POSITION = ("give the chainage column, e.g. \"position_m\" or \"chainage_km\" (the unit at the end of the name), "
@@ -854,18 +636,21 @@ MEASUREMENT = table(
     synchronise=flag(None, doc="align each section's runs with its first (odometer offset, scale, jumps: "
                                "railvti.synchronise); recordings are synchronised unless false"))
 _ASSUMED = dict(
-    assumed_stiffness_kN_per_mm=number(None, "kN/mm", 1.0, 2000.0, lo_incl=True, doc="support stiffness per sleeper [kN/mm], 1-2000"),
+    assumed_stiffness_kN_per_mm=number(None, "kN/mm", 1.0, 2000.0, lo_incl=True,
+                                       doc="support stiffness per sleeper [kN/mm], 1-2000"),
     assumed_deflection_mm=number(None, "mm", 0.01, 50.0, lo_incl=True,
                                  doc="or the deflection under the measurement load [mm], 0.01-50"),
     assumed_stiffness_cov=number(0.0, "1", 0.0, ASSUMED_STIFFNESS_MAX_COV, lo_incl=True,
                                  doc="its scatter from sleeper to sleeper [-], 0-2 (the band draws it)"),
     assumed_stiffness_correlation_length_m=number(0.0, "m", 0.0, 1e4, lo_incl=True))
+USP = table("usp", bedding_modulus_N_per_mm3=number(REQUIRED, "N/mm^3", 0.0, 5.0),
+            bearing_area_m2=number(REQUIRED, "m^2", 0.0, 2.0))
 _TWO_LAYER = dict(
     model=choice("single-layer", {"single-layer": "the paper's support",
                                   "two-layer": "rail pad, sleeper mass, the layer below the sleeper"}),
     pad_stiffness_MN_per_m=number(200.0, "MN/m", 1.0, 10000.0), pad_damping_kNs_per_m=number(
         28.0, "kN s/m", 0.0, 10000.0, lo_incl=True), sleeper_mass_kg=number(140.0, "kg", 0.0, 1000.0),
-    usp=custom(None, _any, "a table (bedding_modulus_N_per_mm3, bearing_area_m2)"))
+    usp=sub(USP))
 TRACK = table(
     "track", support_damping_kNs_per_m=quantity("support_damping", "kN s/m", 50.0,
                                                 doc="damping of each rail-seat support"),
@@ -873,11 +658,9 @@ TRACK = table(
                                "tensionless": "pushes only, a lifted sleeper is free"},
                     doc="\"linear\" (the paper's spring-damper) or \"tensionless\" (pushes, never pulls)"),
     **_ASSUMED, **_TWO_LAYER)
-USP = table("usp", bedding_modulus_N_per_mm3=number(REQUIRED, "N/mm^3", 0.0, 5.0),
-            bearing_area_m2=number(REQUIRED, "m^2", 0.0, 2.0))
 RUN = table(
-    "run", speed_kmh=custom(100.0, _speed_kmh, f"a number in km/h, {SPEED_RANGE_TEXT}", doc="vehicle speed [km/h] (5-500)",
-                            unit="km/h"),
+    "run", speed_kmh=custom(100.0, _speed_kmh, f"a number in km/h, {SPEED_RANGE_TEXT}",
+                            doc="vehicle speed [km/h] (5-500)", unit="km/h"),
     dt_s=number(1e-4, "s", 1e-6, 1e-2, lo_incl=True, doc="time step of a pass [s]; must resolve the wheel-rail "
                                                          "contact (about 3e-4 s or less)"),
     days=custom("measurements", _days, "'measurements', a horizon in days or a list of days",
@@ -891,13 +674,15 @@ RUN = table(
                                doc="length of the sub-sections of the quality ranges"))
 SECTION = table("section", name=text(), file=text(REQUIRED), spacing_m=number(
     None, "m", 0.3, 1.5, lo_incl=True, doc="sleeper grid [m]; default: the median step of position_m"),
-                interpolate_gaps=flag(False, doc="true: bridge steps > 1.5 spacings by linear interpolation"), geometry_files=custom((), _geometry_files, "a table day = file"),
+                interpolate_gaps=flag(False, doc="true: bridge steps > 1.5 spacings by linear interpolation"),
+                geometry_files=custom((), _geometry_files, "a table day = file"),
                 rail_irregularity=custom(None, _any, "a table"))
-RECORDING_SECTION = table("section", name=text(), recordings=custom(REQUIRED, _any, "a list of tables"),
-                          spacing_m=number(REQUIRED, "m", 0.3, 1.5, lo_incl=True), interpolate_gaps=flag(False),
-                          rail_irregularity=custom(None, _any, "a table"))
 RECORDING = table("recording", file=text(REQUIRED), date=custom(None, _any, "a date"),
                   day=number(None, "d", 0.0, 1e5, lo_incl=True))
+RECORDING_SECTION = table("section", name=text(), recordings=sub(RECORDING, REQUIRED, many=True, what=(
+    "a list of tables [{ file = \"run1.csv\", date = \"2017-01-10\" }, ...], one per run")),
+                          spacing_m=number(REQUIRED, "m", 0.3, 1.5, lo_incl=True), interpolate_gaps=flag(False),
+                          rail_irregularity=custom(None, _any, "a table"))
 WELDS = table("welds", spacing_m=number(REQUIRED, "m", 0.0, 10000.0), depth_mm=quantity("weld_depth", "mm", REQUIRED),
               length_m=quantity("weld_length", "m", REQUIRED),
               kind=choice("dip", {"dip": "below the rail surface", "peak": "a crown above it"},
@@ -910,10 +695,11 @@ RAIL_IRREGULARITY = table(
                     doc="\"german\" (level = \"low\" | \"high\") or \"sato\" (coefficient_rad2 = ...)"),
     level=custom(None, _any, "'low' or 'high'"), coefficient_rad2=number(None, "rad^2", 0.0, 1e-5),
     band_m=custom([0.1, 3.0], _pair(0.0, 25.0, "must be two wavelengths [short, long] in m with 0 < short < long "
-                                               "<= 25 m (default [0.1, 3.0])"), "[short, long] in m", doc="wavelengths [m]"),
+                                               "<= 25 m (default [0.1, 3.0])"), "[short, long] in m",
+                  doc="wavelengths [m]"),
     rms_mm=quantity("rail_irregularity", "mm", doc="optional: rescale the profile to this rms"),
     seed=custom(0, _seed, "a whole number >= 0", doc="section i (0, 1, ...) gets the realisation of seed + i"),
-    sample_spacing_m=number(0.01, "m", 0.0, 0.05), welds=custom(None, _any, "a table or a list of tables"))
+    sample_spacing_m=number(0.01, "m", 0.0, 0.05), welds=sub(WELDS, many=True, one=True))
 RAIL_PRESETS = {"uic60": ("UIC60", Rail.uic60), "raila": ("rail_a", Rail.rail_a), "railb": ("rail_b", Rail.rail_b)}
 VEHICLE_PRESETS = {"locomotive": ("locomotive", Vehicle.locomotive), "vehiclea": ("vehicle_a", Vehicle.vehicle_a),
                    "vehicleb": ("vehicle_b", Vehicle.vehicle_b)}
@@ -947,6 +733,8 @@ _COMPONENT = dict(preset=custom(None, _any, "a preset name"), name=text())
 RAIL_TABLE = table("rail", **_COMPONENT, **_RAIL)
 VEHICLE_TABLE = table("vehicle", **_COMPONENT, **_VEHICLE)
 CAR_TABLE = table("car", **_COMPONENT, **_CAR)
+_PRESETS = {"rail": (RAIL_PRESETS, RAIL_TABLE, Rail), "vehicle": (VEHICLE_PRESETS, VEHICLE_TABLE, Vehicle),
+            "car": (CAR_PRESETS, CAR_TABLE, Car)}
 TRAFFIC_CLASS = table(
     "traffic_class", name=text(), vehicle=custom(None, _any, "a preset or a table", doc=(
         "one vehicle: a preset, or a table of a preset and the parameters it changes (those of [vehicle] for a 1/8 "
@@ -987,14 +775,14 @@ _ILL_POSED = "allow_ill_posed_calibration"
 _RESIDUAL = ("the post-tamping residual is the fraction of the D1 standard deviation before tamping that remains, "
              "sigma_after = residual_offset_mm + residual * sigma_before")
 MAINTENANCE = table(
-    "maintenance", tamping_days=custom([], _any, "a list of days", doc="planned tampings [days]"),
+    "maintenance", tamping_days=custom([], _tamping_days, "a list of days", doc="planned tampings [days]"),
     automatic=flag(True, doc="tamp a sub-section when it reaches the intervention limit"),
     strategy=choice("subsection", {"subsection": "the sub-sections concerned alone", "section": "the whole section"},
                     doc="or \"section\": the whole section at once"),
     residual=number(REQUIRED, "1", 0.0, 1.0, doc="after tamping: sigma_after = residual_offset_mm + residual * "
                                                  "sigma_before, (0, 1];"),
-    residual_offset_mm=quantity("tamping_offset", "mm", 0.0, doc="these are your track's and tamping machine's: "
-                                                                 "there is no default"),
+    residual_offset_mm=quantity("tamping_offset", "mm", 0.0, attr="offset",
+                                doc="these are your track's and tamping machine's: there is no default"),
     ramp_m=number(10.0, "m", 0.0, 200.0, lo_incl=True, doc="length of the run-in between a tamped and an untamped "
                                                            "sub-section"))
 _TABLES = {"study": STUDY, "section": SECTION, "measurement": MEASUREMENT, "track": TRACK,
@@ -1011,6 +799,29 @@ class _Checker:
 
     def error(self, fld, msg):
         self.problems.append((fld, msg))
+
+    def bad(self, fld, value, text):
+        """A problem of field ``fld`` with ``value``: "fld = value: text"."""
+        self.problems.append((fld, f"{fld} = {show(value)}: {text}"))
+
+    def say(self, fld, text):
+        """A problem of field ``fld``: "fld: text"."""
+        self.problems.append((fld, f"{fld}: {text}"))
+
+    def unique(self, seen: dict, name: str, fld: str, label: str, text: str) -> bool:
+        """``name`` (at ``label``) differs, as a file name, from those ``seen``; ``text.format(label
+        of the other)`` says so otherwise."""
+        other = seen.setdefault(slugify(name), label)
+        if other != label:
+            self.bad(fld, name, text.format(other))
+        return other == label
+
+    def file(self, fld, base_dir: Path, file: str, shown: str | None = None) -> Path:
+        """The path of ``file``; noted if it is not a file."""
+        path = _path(base_dir, file)
+        if not _is_file(path):
+            self.error(fld, f"{shown or fld} = {file!r}: file not found ({path})")
+        return path
 
     def unknown(self, table: dict, prefix: str, allowed, what="key"):
         for key in table:
@@ -1043,26 +854,23 @@ def _path(base_dir: Path, file: str) -> Path:
     return Path(file) if Path(file).is_absolute() else base_dir / file
 
 
-def _component(ck: _Checker, t, prefix, kind, presets, model, default, cls):
+def _component(ck: _Checker, t, prefix, kind, default=None):
     """(Rail, Vehicle or Car, normalised values) from a preset name or a table like [rail]/[vehicle]."""
-    if isinstance(t, str):
-        t = {"preset": t}
+    presets, model, cls = _PRESETS[kind]
+    t = {"preset": t} if isinstance(t, str) else t
     if not isinstance(t, dict):
-        ck.error(prefix, f"{prefix} = {show(t)}: must be a {kind} preset name or a table")
+        ck.bad(prefix, t, f"must be a {kind} preset name or a table")
         return None, None
     preset = t.get("preset", default)
-    base = None
-    if not isinstance(preset, str) or _choice_key(preset) not in presets:
-        names = [v[0] for v in presets.values()]
-        ck.error(f"{prefix}.preset", f"{prefix}.preset = {show(preset)}: unknown {kind}; allowed: "
-                                     f"{', '.join(repr(n) for n in names)}" + hint(preset, names))
-    else:
-        label, make = presets[_choice_key(preset)]
-        base = make()
+    known = isinstance(preset, str) and _choice_key(preset) in presets
+    if not known:
+        ck.bad(f"{prefix}.preset", preset, f"unknown {kind}; allowed: {_presets_text(presets)}"
+               + hint(preset, [v[0] for v in presets.values()]))
     given = ck.check(model, t, prefix)
-    if base is None or given is None:
+    if not known or given is None:
         return None, None
-    fields = number_fields(model)
+    label, make = presets[_choice_key(preset)]
+    base, fields = make(), number_fields(model)
     kw = {a: to_si(getattr(given, k), u) for k, (a, u) in fields.items() if getattr(given, k) is not None}
     merged = {**{a: getattr(base, a) for a, _ in fields.values()}, **kw}
     if cls is Car and not _car_geometry_ok(ck, prefix, merged):
@@ -1070,7 +878,7 @@ def _component(ck: _Checker, t, prefix, kind, presets, model, default, cls):
     try:
         obj = cls(**merged, name=given.name or (base.name if not kw else f"{base.name} (modified)"))
     except ValueError as exc:
-        ck.error(prefix, f"{prefix}: {exc}")
+        ck.say(prefix, exc)
         return None, None
     return obj, {"preset": label, "name": obj.name, **{k: getattr(obj, a) / UNITS[u] for k, (a, u) in fields.items()}}
 
@@ -1102,96 +910,85 @@ def _class_vehicle(ck: _Checker, item, prefix: str, cars_only: bool = False):
     allowed = (f"the four-axle cars {_presets_text(CAR_PRESETS)}" if cars_only else
                f"the 1/8 cars {_presets_text(VEHICLE_PRESETS)} or the four-axle cars {_presets_text(CAR_PRESETS)}")
     if not isinstance(t, dict):
-        ck.error(prefix, f"{prefix} = {show(item)}: must be a preset name ({allowed}) or a table with preset = ... "
-                         "and the parameters it changes")
+        ck.bad(prefix, item, f"must be a preset name ({allowed}) or a table with preset = ... and the parameters "
+                             "it changes")
         return None, None
     if "preset" not in t:
         ck.error(f"{prefix}.preset", f"{prefix}.preset is required: the preset that the parameters of the table "
                                      f"change ({allowed})")
         return None, None
     key = _choice_key(t["preset"]) if isinstance(t["preset"], str) else None
-    if key in CAR_PRESETS:
-        return _component(ck, t, prefix, "car", CAR_PRESETS, CAR_TABLE, None, Car)
-    if key in VEHICLE_PRESETS and not cars_only:
-        return _component(ck, t, prefix, "vehicle", VEHICLE_PRESETS, VEHICLE_TABLE, None, Vehicle)
-    if key in VEHICLE_PRESETS:
-        ck.error(f"{prefix}.preset", f"{prefix}.preset = {show(t['preset'])}: a 1/8 car has one axle and cannot be "
-                                     f"coupled into a train; the cars of a train are {allowed}")
-        return None, None
+    kind = "car" if key in CAR_PRESETS else "vehicle" if key in VEHICLE_PRESETS else None
+    if kind == "car" or kind == "vehicle" and not cars_only:
+        return _component(ck, t, prefix, kind)
     names = [v[0] for v in CAR_PRESETS.values()] + ([] if cars_only else [v[0] for v in VEHICLE_PRESETS.values()])
-    ck.error(f"{prefix}.preset", f"{prefix}.preset = {show(t['preset'])}: unknown vehicle; allowed: {allowed}"
-             + hint(t["preset"], names))
+    ck.bad(f"{prefix}.preset", t["preset"], "a 1/8 car has one axle and cannot be coupled into a train; the cars "
+           f"of a train are {allowed}" if kind else f"unknown vehicle; allowed: {allowed}" + hint(t["preset"], names))
     return None, None
 
 
 def _traffic_classes(ck: _Checker, raw) -> tuple[tuple, list]:
     """``[[traffic]]``: the classes of a traffic mix (TrafficClassConfig) and their values."""
     if not raw or not all(isinstance(t, dict) for t in raw):
-        ck.error("traffic", f"traffic = {show(raw)}: a traffic mix is one or more [[traffic]] tables (name, vehicle "
-                            "or cars, speed_kmh, trains_per_day or mgt_per_day)")
+        ck.bad("traffic", raw, "a traffic mix is one or more [[traffic]] tables (name, vehicle or cars, speed_kmh, "
+                               "trains_per_day or mgt_per_day)")
         return (), []
     out, vals, names = [], [], {}
     for i, t in enumerate(raw):
-        p = f"traffic[{i}]"
-        n0 = len(ck.problems)
+        p, n0 = f"traffic[{i}]", len(ck.problems)
         c = ck.check(TRAFFIC_CLASS, t, p)
-        v, cars, fields, train = {}, [], [], "cars" in t
-        if ("vehicle" in t) == ("cars" in t):
-            ck.error(p, f"{p}: give vehicle = \"coach\" (one vehicle: a preset or a table) or cars = "
-                        "[\"locomotive_car\", \"coach\", ...] (a train), "
-                        + ("not both" if "vehicle" in t else "the class has no vehicle"))
-        elif "vehicle" in t:
-            obj, v["vehicle"] = _class_vehicle(ck, t["vehicle"], f"{p}.vehicle")
-            cars, fields = [obj], [f"{p}.vehicle"]
-            if "gaps_m" in t:
-                ck.error(f"{p}.gaps_m", f"{p}.gaps_m: the gaps between the cars of a train (cars = [...]); a "
-                                        "class with one vehicle has none")
-        else:
-            items = t["cars"]
-            if not isinstance(items, list) or not items:
-                ck.error(f"{p}.cars", f"{p}.cars = {show(items)}: must be a list of cars from the front, e.g. "
-                                      "[\"locomotive_car\", \"coach\", \"coach\"] (presets or tables)")
-                items = []
-            v["cars"] = []
-            for j, item in enumerate(items):
-                obj, cv = _class_vehicle(ck, item, f"{p}.cars[{j}]", cars_only=True)
-                cars.append(obj)
-                fields.append(f"{p}.cars[{j}]")
-                v["cars"].append(cv)
-            g = c.gaps_m if c is not None else None
-            if g is not None and items and len(g) != len(items) - 1:
-                ck.error(f"{p}.gaps_m", f"{p}.gaps_m has {len(g)} value(s): one fewer than the {len(items)} "
-                                        f"cars ({len(items) - 1})")
+        v, train, one = {}, "cars" in t, ("vehicle" in t) != ("cars" in t)
+        if not one:
+            ck.say(p, "give vehicle = \"coach\" (one vehicle: a preset or a table) or cars = [\"locomotive_car\", "
+                      "\"coach\", ...] (a train), " + ("not both" if train else "the class has no vehicle"))
+        items = (t["cars"] if train else [t["vehicle"]]) if one else []
+        if one and train and (not isinstance(items, list) or not items):
+            ck.bad(f"{p}.cars", items, "must be a list of cars from the front, e.g. [\"locomotive_car\", \"coach\", "
+                                       "\"coach\"] (presets or tables)")
+            items = []
+        fields = [f"{p}.cars[{j}]" if train else f"{p}.vehicle" for j in range(len(items))]
+        cars, car_vals = (), ()
+        if items:
+            cars, car_vals = zip(*[_class_vehicle(ck, x, f, train) for x, f in zip(items, fields)])
+        if one:
+            v["cars" if train else "vehicle"] = list(car_vals) if train else car_vals[0]
+        if "gaps_m" in t and one and not train:
+            ck.say(f"{p}.gaps_m", "the gaps between the cars of a train (cars = [...]); a class with one vehicle "
+                                  "has none")
+        g = c.gaps_m if c is not None and one and train else None
+        if g is not None and items and len(g) != len(items) - 1:
+            ck.error(f"{p}.gaps_m", f"{p}.gaps_m has {len(g)} value(s): one fewer than the {len(items)} cars "
+                                    f"({len(items) - 1})")
         if "trains_per_day" in t and "mgt_per_day" in t:
-            ck.error(p, f"{p}: give trains_per_day or mgt_per_day, not both")
+            ck.say(p, "give trains_per_day or mgt_per_day, not both")
         elif "trains_per_day" not in t and "mgt_per_day" not in t:
-            ck.error(p, f"{p}: a class with no traffic; give trains_per_day (> 0 and <= 10000 trains a day) or "
-                        "mgt_per_day (> 0 and <= 2 MGT/day), or remove the class")
+            ck.say(p, "a class with no traffic; give trains_per_day (> 0 and <= 10000 trains a day) or mgt_per_day "
+                      "(> 0 and <= 2 MGT/day), or remove the class")
         if "axle_load_t" in t and "mgt_per_day" not in t:
-            ck.error(f"{p}.axle_load_t", f"{p}.axle_load_t: the nominal axle load that converts mgt_per_day "
-                                         "into trains; only with mgt_per_day")
+            ck.say(f"{p}.axle_load_t", "the nominal axle load that converts mgt_per_day into trains; only with "
+                                       "mgt_per_day")
         if len(ck.problems) > n0 or None in cars:
             vals.append(v)
             continue
         name = c.name or (cars[0].name if not train else f"train {i}")
         vals.append({"name": name, **v, **{k: x for k, x in dump(c).items() if k not in ("name", "vehicle", "cars")
                                            and x is not None}})
-        slug = slugify(name)
-        if slug in names:
-            ck.error(f"{p}.name", f"{p}.name = {name!r}: traffic class names must differ (also traffic[{names[slug]}]); "
-                                  "give each class its own name")
+        if not ck.unique(names, name, f"{p}.name", p, "traffic class names must differ (also {}); give each class "
+                                                      "its own name"):
             continue
-        names[slug] = i
-        cc = TrafficClassConfig(name=name, field=p, cars=tuple(cars), car_fields=tuple(fields), train=train,
+        cc = TrafficClassConfig(name=name, field=p, cars=cars, car_fields=tuple(fields), train=train,
                                 gaps=None if c.gaps_m is None else tuple(c.gaps_m), speed=to_si(c.speed_kmh, "km/h"),
                                 trains_per_day=c.trains_per_day, mgt_per_day=c.mgt_per_day, axle_load_t=c.axle_load_t)
         try:
             cc.build()
         except (TypeError, ValueError) as exc:
-            ck.error(p, f"{p}: {exc}")
+            ck.say(p, exc)
             continue
         out.append(cc)
     return tuple(out), vals
+
+
+_UNIQUE_SECTION = "section names must be unique (also {})"
 
 
 def _sections(ck: _Checker, doc, base_dir: Path, columns):
@@ -1205,13 +1002,13 @@ def _sections(ck: _Checker, doc, base_dir: Path, columns):
     if isinstance(raw, dict):
         raw = [raw]
     if not isinstance(raw, list) or not raw:
-        ck.error("section", f"section = {show(raw)}: must be one or more [[section]] tables")
+        ck.bad("section", raw, "must be one or more [[section]] tables")
         return (), []
     out, values, names = [], [], {}
     for i, t in enumerate(raw):
         p = f"section[{i}]"
         if not isinstance(t, dict):
-            ck.error(p, f"{p} = {show(t)}: must be a table with name and file")
+            ck.bad(p, t, "must be a table with name and file")
             continue
         if "recordings" in t:  # recording-car exports instead of a measurement file
             _recording_section(ck, t, p, columns, base_dir, names, out, values)
@@ -1220,18 +1017,11 @@ def _sections(ck: _Checker, doc, base_dir: Path, columns):
         if s is None:
             continue
         name = s.name or Path(s.file).stem
-        slug = slugify(name)
-        if slug in names:
-            ck.error(f"{p}.name", f"{p}.name = {name!r}: section names must be unique (also section[{names[slug]}])")
+        if not ck.unique(names, name, f"{p}.name", p, _UNIQUE_SECTION):
             continue
-        names[slug] = i
-        path = _path(base_dir, s.file)
-        if not _is_file(path):
-            ck.error(f"{p}.file", f"{p}.file = {s.file!r}: file not found ({path})")
+        path = ck.file(f"{p}.file", base_dir, s.file)
         for d, f in s.geometry_files:
-            if not _is_file(_path(base_dir, f)):
-                ck.error(f"{p}.geometry_files", f"{p}.geometry_files.{d:g} = {f!r}: file not found "
-                                                f"({_path(base_dir, f)})")
+            ck.file(f"{p}.geometry_files", base_dir, f, f"{p}.geometry_files.{d:g}")
         out.append(SectionConfig(name=name, file=s.file, path=path, spacing=s.spacing_m,
                                  interpolate_gaps=s.interpolate_gaps, geometry_files=s.geometry_files,
                                  base_dir=base_dir))
@@ -1243,7 +1033,7 @@ def _sections(ck: _Checker, doc, base_dir: Path, columns):
 
 def _dt_warnings(ck: _Checker, dt, vehicle, speed, where: str = ""):
     """Warnings of a time step too coarse for the contact dynamics or the sleeper bay."""
-    (period, k_h), (m_w, _, load) = _shortest_contact_period(vehicle)
+    (period, k_h), (m_w, _, load) = shortest_contact_period(vehicle)
     if dt > period / 20:
         ck.warnings.append(
             f"{where}run.dt_s = {dt:g} s is coarse for the wheel-on-rail contact dynamics: the wheel "
@@ -1280,8 +1070,7 @@ def _run(ck: _Checker, t, vehicle, classes=None):
         if vehicle is not None:
             _dt_warnings(ck, r.dt_s, vehicle, speed)
     days = None if r.days == "measurements" else tuple(r.days) if isinstance(r.days, list) else r.days
-    return RunConfig(speed=to_si(speed, "km/h"), dt=r.dt_s, days=days, updates=r.updates,
-                     max_increment=to_si(r.max_increment_mm, "mm"), subsection_length=r.subsection_length_m), vals
+    return si(r, speed=to_si(speed, "km/h"), days=days), vals
 
 
 def _s_given(unit, lo, hi):
@@ -1350,100 +1139,59 @@ def _variants(ck: _Checker, t):
     if given.s_map:
         out.append(("s_map", None))
         vals["s_map"] = True
-    for key, kind, presets, model, default, cls in (
-            ("rails", "rail", RAIL_PRESETS, RAIL_TABLE, "UIC60", Rail),
-            ("vehicles", "vehicle", VEHICLE_PRESETS, VEHICLE_TABLE, "locomotive", Vehicle)):
-        items = getattr(given, key)
+    for key, kind, default, e_g in (("rails", "rail", "UIC60", '["rail_a", "UIC60", "rail_b"]'),
+                                    ("vehicles", "vehicle", "locomotive", '["vehicle_a", "locomotive", "vehicle_b"]')):
+        items, seen = getattr(given, key), {}
         if not isinstance(items, list):
-            ck.error(f"variants.{key}", f"variants.{key} = {show(items)}: must be a list, e.g. "
-                                        + ('["rail_a", "UIC60", "rail_b"]' if kind == "rail"
-                                           else '["vehicle_a", "locomotive", "vehicle_b"]'))
+            ck.bad(f"variants.{key}", items, f"must be a list, e.g. {e_g}")
             continue
-        seen = {}
         vals[key] = []
         for i, item in enumerate(items):
-            obj, v = _component(ck, item, f"variants.{key}[{i}]", kind, presets, model, default, cls)
-            if obj is None:
-                continue
-            if slugify(obj.name) in seen:
-                ck.error(f"variants.{key}[{i}]", f"variants.{key}[{i}]: name {obj.name!r} is used twice (also "
-                                                 f"[{seen[slugify(obj.name)]}]); give each variant its own name")
-                continue
-            seen[slugify(obj.name)] = i
-            out.append((kind, obj))
-            vals[key].append(item if isinstance(item, str) else v)
+            obj, v = _component(ck, item, f"variants.{key}[{i}]", kind, default)
+            if obj is not None and ck.unique(seen, obj.name, f"variants.{key}[{i}]", f"[{i}]",
+                                             "the name is used twice (also {}); give each variant its own name"):
+                out.append((kind, obj))
+                vals[key].append(item if isinstance(item, str) else v)
     return out, vals
-
-
-def _welds(ck: _Checker, raw, prefix) -> tuple[tuple, list]:
-    """``welds``: one table or a list of tables (several weld families)."""
-    items = [raw] if isinstance(raw, dict) else raw
-    if not isinstance(items, list) or not items or not all(isinstance(w, dict) for w in items):
-        ck.error(prefix, f"{prefix} = {show(raw)}: must be a table (spacing_m, depth_mm, length_m, kind) or a "
-                         "list of such tables")
-        return (), []
-    out, vals = [], []
-    for j, w in enumerate(items):
-        p = prefix if isinstance(raw, dict) else f"{prefix}[{j}]"
-        c = ck.check(WELDS, w, p)
-        if c is None:
-            continue
-        if c.length_m > c.spacing_m:
-            ck.error(f"{p}.length_m", f"{p}.length_m = {c.length_m:g} m: longer than {p}.spacing_m = "
-                                      f"{c.spacing_m:g} m (the bumps of neighbouring welds would overlap)")
-            continue
-        out.append(WeldConfig(spacing=c.spacing_m, depth=to_si(c.depth_mm, "mm"), length=c.length_m, kind=c.kind,
-                              first=c.first_m))
-        vals.append(dump(c))
-    return tuple(out), vals
 
 
 def _rail_irregularity(ck: _Checker, t, prefix: str, base_dir: Path):
     """A ``[rail_irregularity]`` table: (RailIrregularityConfig or None, normalised values)."""
     if not isinstance(t, dict):
-        ck.error(prefix, f"{prefix} = {show(t)}: must be a table (file = \"...\", or spectrum = \"german\", plus "
-                         "optional welds)")
+        ck.bad(prefix, t, "must be a table (file = \"...\", or spectrum = \"german\", plus optional welds)")
         return None, None
     n_problems = len(ck.problems)
     c = ck.check(RAIL_IRREGULARITY, t, prefix)
     if "file" in t and "spectrum" in t:
-        ck.error(prefix, f"{prefix}: give file (a measured profile) or spectrum (a generated one), not both")
+        ck.say(prefix, "give file (a measured profile) or spectrum (a generated one), not both")
     if not any(k in t for k in ("file", "spectrum", "welds")):
-        ck.error(prefix, f"{prefix}: give file = \"....csv\" (columns position_m, rail_irregularity_mm), or "
-                         "spectrum = \"german\" | \"sato\", and/or welds")
-    generated = ("level", "coefficient_rad2", "band_m", "rms_mm", "seed")
-    for key in generated if "file" in t else ():
+        ck.say(prefix, "give file = \"....csv\" (columns position_m, rail_irregularity_mm), or spectrum = \"german\" "
+                       "| \"sato\", and/or welds")
+    for key in ("level", "coefficient_rad2", "band_m", "rms_mm", "seed") if "file" in t else ():
         if key in t:
-            ck.error(f"{prefix}.{key}", f"{prefix}.{key}: belongs to a generated profile (spectrum = ...); a "
-                                        "profile from a file takes only welds besides the file")
-    welds, weld_vals = _welds(ck, t["welds"], f"{prefix}.welds") if "welds" in t else ((), [])
+            ck.say(f"{prefix}.{key}", "belongs to a generated profile (spectrum = ...); a profile from a file takes "
+                                      "only welds besides the file")
     if c is None:
         return None, None
-    vals = {} if c.file is None else {"file": c.file}
+    vals = {"file": c.file} if c.file is not None else {}
     vals["sample_spacing_m"] = c.sample_spacing_m
-    path, level = None, None
-    if c.file is not None:
-        path = _path(base_dir, c.file)
-        if not _is_file(path):
-            ck.error(f"{prefix}.file", f"{prefix}.file = {c.file!r}: file not found ({path})")
+    path = None if c.file is None else ck.file(f"{prefix}.file", base_dir, c.file)
+    level = None
     if c.spectrum == "german":
-        level = c.level if "level" in t else "low"
+        level = vals["level"] = c.level if "level" in t else "low"
         if level not in ("low", "high"):
-            ck.error(f"{prefix}.level", f"{prefix}.level = {show(level)}: the German spectrum has the levels "
-                                        "'low' and 'high' (disturbance)")
+            ck.bad(f"{prefix}.level", level, "the German spectrum has the levels 'low' and 'high' (disturbance)")
         if "coefficient_rad2" in t:
-            ck.error(f"{prefix}.coefficient_rad2", f"{prefix}.coefficient_rad2: the coefficient of the Sato "
-                                                   "spectrum; the German spectrum takes level = 'low' | 'high'")
-        vals["level"] = level
+            ck.say(f"{prefix}.coefficient_rad2", "the coefficient of the Sato spectrum; the German spectrum takes "
+                                                 "level = 'low' | 'high'")
     elif c.spectrum == "sato":
         if "level" in t:
-            ck.error(f"{prefix}.level", f"{prefix}.level: the Sato spectrum takes its coefficient as "
-                                        "coefficient_rad2 [m^2 (rad/m)^2 = rad^2], not a level")
-        level = c.coefficient_rad2
+            ck.say(f"{prefix}.level", "the Sato spectrum takes its coefficient as coefficient_rad2 [m^2 (rad/m)^2 = "
+                                      "rad^2], not a level")
+        level = vals["coefficient_rad2"] = c.coefficient_rad2
         if level is None:
             ck.error(f"{prefix}.coefficient_rad2", f"{prefix}.coefficient_rad2 is required "
                                                    f"({meta(RAIL_IRREGULARITY, 'coefficient_rad2')['what']})")
-        vals["coefficient_rad2"] = level
     band = tuple(c.band_m)
     if c.spectrum is not None:
         if band[0] < 2 * c.sample_spacing_m:
@@ -1457,13 +1205,18 @@ def _rail_irregularity(ck: _Checker, t, prefix: str, base_dir: Path):
         if c.rms_mm is not None:
             vals["rms_mm"] = c.rms_mm
         vals.update(spectrum=c.spectrum, seed=c.seed)
-    if weld_vals:
-        vals["welds"] = weld_vals
+    for j, w in enumerate(c.welds or ()):  # several weld families: a list of tables
+        p = f"{prefix}.welds" + ("" if isinstance(t["welds"], dict) else f"[{j}]")
+        if w.length_m > w.spacing_m:
+            ck.error(f"{p}.length_m", f"{p}.length_m = {w.length_m:g} m: longer than {p}.spacing_m = "
+                                      f"{w.spacing_m:g} m (the bumps of neighbouring welds would overlap)")
+    if c.welds:
+        vals["welds"] = [dump(w) for w in c.welds]
     if len(ck.problems) > n_problems:
         return None, vals
     return RailIrregularityConfig(field=prefix, file=c.file, path=path, spectrum=c.spectrum, level=level, band=band,
                                   rms=None if c.rms_mm is None else to_si(c.rms_mm, "mm"), seed=c.seed,
-                                  sample_spacing=c.sample_spacing_m, welds=welds), vals
+                                  sample_spacing=c.sample_spacing_m, welds=tuple(si(w) for w in c.welds or ())), vals
 
 
 def _section_rail_irregularities(ck: _Checker, doc, raw_sections, sections, sec_vals, base_dir):
@@ -1500,12 +1253,8 @@ def _memory_sections(ck: _Checker, doc, data):
         ck.error("section", "[[section]] and sections given in memory: give one or the other")
     out, values, names = [], [], {}
     for i, sec in enumerate(data):
-        slug = slugify(sec.name)
-        if slug in names:
-            ck.error(f"section[{i}].name", f"section[{i}].name = {sec.name!r}: section names must be unique "
-                                           f"(also section[{names[slug]}])")
+        if not ck.unique(names, sec.name, f"section[{i}].name", f"section[{i}]", _UNIQUE_SECTION):
             continue
-        names[slug] = i
         out.append(SectionConfig(name=sec.name, file="", path=None, data=sec))
         values.append({"name": sec.name, "file": f"(in memory, {sec.n_sleepers} sleepers)"})
     return tuple(out), values
@@ -1524,13 +1273,12 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
                      f"measurement.level_column = \"mean\" only (level_column = {show(meas.level_column)} names one "
                      "column)")
         else:
-            pos = meas.position_columns or "position_m"
-            columns = RecordingColumns(position=tuple(pos) if isinstance(pos, list) else pos,
-                                       level=meas.level_column or "geometry_mm",
-                                       rails=None if meas.rail_columns is None else tuple(meas.rail_columns),
-                                       synchronise=meas.synchronise is not False)
+            pos, rails = meas.position_columns or "position_m", meas.rail_columns
+            columns = (("position", tuple(pos) if isinstance(pos, list) else pos),
+                       ("level", meas.level_column or "geometry_mm"), ("rails", rails and tuple(rails)),
+                       ("synchronise", meas.synchronise is not False))
     sections, sec_vals = (_sections(ck, doc, base_dir, columns) if data is None else _memory_sections(ck, doc, data))
-    damping, supports, assumed, two_layer, track_v = _track(ck, ck.table(doc, "track"))
+    damping, supports, assumed, (two_layer, usp), track_v = _track(ck, ck.table(doc, "track"))
     sections, irr_v = _section_rail_irregularities(ck, doc, doc.get(SECTION_TABLE) if data is None else None,
                                                    sections, sec_vals, base_dir)
     # [measurement] synchronise: given, it applies to every section read from files (a table's runs
@@ -1539,7 +1287,7 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
     if meas is not None and meas.synchronise:
         sections = tuple(replace(s, synchronise=True) if s.data is None and not s.recordings else s
                          for s in sections)
-    rail, rail_v = _component(ck, ck.table(doc, "rail"), "rail", "rail", RAIL_PRESETS, RAIL_TABLE, "UIC60", Rail)
+    rail, rail_v = _component(ck, ck.table(doc, "rail"), "rail", "rail", "UIC60")
     mix = isinstance(doc.get("traffic"), list)  # [[traffic]] classes instead of [vehicle] and [traffic]
     traffic = None
     if mix:
@@ -1552,8 +1300,7 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
             (c.field, c.vehicle, c.speed * 3.6) for c in classes] if len(classes) == len(doc["traffic"]) else [
             (f"traffic[{i}]", None, None) for i in range(max(len(doc["traffic"]), 1))])
     else:
-        vehicle, veh_v = _component(ck, ck.table(doc, "vehicle"), "vehicle", "vehicle", VEHICLE_PRESETS,
-                                    VEHICLE_TABLE, "locomotive", Vehicle)
+        vehicle, veh_v = _component(ck, ck.table(doc, "vehicle"), "vehicle", "vehicle", "locomotive")
         run, run_v = _run(ck, ck.table(doc, "run"), vehicle)
         classes = ()
         if "traffic" not in doc:
@@ -1595,19 +1342,19 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
                        measurement_load=to_si(meas.load_kN, "kN"),
                        smoothing=None if meas.smoothing_m is False else meas.smoothing_m,
                        support_damping=to_si(damping, "kN s/m"), variants=vcfg,
-                       output=OutputConfig(folder=_path(base_dir, out.folder), folder_text=out.folder,
-                                           figures=out.figures, report=out.report, markdown=out.markdown),
+                       output=si(out, folder=_path(base_dir, out.folder), folder_text=out.folder),
                        base_dir=base_dir, source=source, values=values, warnings=tuple(ck.warnings),
                        forecast=forecast, maintenance=maintenance, supports=supports,
                        geometry_band=None if band is False else tuple(band), traffic_classes=classes,
-                       assumed_stiffness=assumed, two_layer=two_layer)
+                       assumed_stiffness=assumed, two_layer=two_layer, usp_stiffness=usp)
 
 
 def _track(ck: _Checker, t):
-    """``[track]``: ``(support damping [kN s/m], supports, AssumedStiffness, TwoLayerConfig, values)``."""
+    """``[track]``: ``(support damping [kN s/m], supports, AssumedStiffness, (TwoLayer, USP stiffness
+    [N/m]), values)``."""
     tr = ck.check(TRACK, t, "track")
     if tr is None:
-        return None, None, None, None, {}
+        return None, None, None, (None, None), {}
     v = dump(tr)
     vals = {k: v[k] for k in ("support_damping_kNs_per_m", "supports")}
     return tr.support_damping_kNs_per_m, tr.supports, _assumed_stiffness(ck, t, tr, v, vals), \
@@ -1648,19 +1395,12 @@ def _two_layer(ck: _Checker, t, tr, v, vals):
     if tr.model == "single-layer":
         if extra:
             ck.error(f"track.{extra[0]}", f"track.{extra[0]}: only with track.model = 'two-layer'")
-        return None
-    usp = None
-    if tr.usp is not None:
-        if not isinstance(tr.usp, dict):
-            ck.error("track.usp", f"track.usp = {show(tr.usp)}: must be a table (bedding_modulus_N_per_mm3, "
-                                  "bearing_area_m2)")
-        else:
-            u = ck.check(USP, tr.usp, "track.usp")
-            usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
+        return None, None
+    u = tr.usp
+    usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
     vals.update({k: v[k] for k in _TWO_LAYER if v[k] is not None})
-    tl = TwoLayer(pad_stiffness=to_si(tr.pad_stiffness_MN_per_m, "MN/m"),
-                  pad_damping=to_si(tr.pad_damping_kNs_per_m, "kN s/m"), sleeper_mass=tr.sleeper_mass_kg)
-    return TwoLayerConfig(tl, usp)
+    layers = si(tr)
+    return TwoLayer(layers.pad_stiffness, layers.pad_damping, layers.sleeper_mass), usp
 
 
 def _limits(ck: _Checker, f, run):
@@ -1706,7 +1446,7 @@ def _limits(ck: _Checker, f, run):
 
 
 def _forecast_tables(ck: _Checker, doc, run):
-    """``(ForecastConfig or None, MaintenanceConfig or None, values)`` of [forecast] and [maintenance]."""
+    """``(forecast or None, maintenance or None, values)`` of [forecast] and [maintenance], in SI."""
     if "forecast" not in doc:
         if "maintenance" in doc:
             ck.error("maintenance", "[maintenance] needs a [forecast] table (e.g. [forecast] years = 20): tamping "
@@ -1722,13 +1462,7 @@ def _forecast_tables(ck: _Checker, doc, run):
                                                "at least 2 realisations")
     limits = None if f is None else _limits(ck, f, run)
     if limits is not None and f.band_realisations != 1:
-        fc = ForecastConfig(years=f.years, output_interval=f.output_interval_days, limits=limits,
-                            band_realisations=int(f.band_realisations), band_seed=int(f.band_seed),
-                            band_percentiles=tuple(f.band_percentiles), band_relative_std=f.band_relative_std,
-                            band_settlement_cov=f.band_settlement_cov,
-                            band_correlation_length=f.band_correlation_length_m, extrapolate=f.extrapolate,
-                            stop_when_invalid=f.stop_when_invalid, limit_set=f.limit_set,
-                            allow_ill_posed_calibration=f.allow_ill_posed_calibration)
+        fc = si(f, limits=limits, band_realisations=int(f.band_realisations), band_seed=int(f.band_seed))
     if "maintenance" not in doc:
         return fc, mc, vals
     n0 = len(ck.problems)
@@ -1738,37 +1472,23 @@ def _forecast_tables(ck: _Checker, doc, run):
             ck.problems[i] = (fld, f"{msg}: {_RESIDUAL}")
     if m is None:
         return fc, mc, vals
-    days = m.tamping_days
-    if not isinstance(days, list):
-        ck.error("maintenance.tamping_days", f"maintenance.tamping_days = {show(days)}: a list of days, e.g. "
-                                             "[3650, 7300]")
-        days = []
-    horizon = f.years * 365.25 if f is not None else None
-    tdays = []
-    for i, d in enumerate(days):
-        v = finite(d)
-        if v is None or v <= 0:
-            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {show(d)}: a tamping day must "
-                                                 "be a number of days > 0")
-        elif horizon is not None and v > horizon + 1e-9:
-            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {v:g} d: outside the horizon "
+    horizon, tdays = f.years * 365.25 if f is not None else None, m.tamping_days
+    for i, d in enumerate(tdays if horizon is not None else ()):
+        if d > horizon + 1e-9:
+            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {d:g} d: outside the horizon "
                                                  f"(0, {horizon:g}] d of forecast.years = {f.years:g}")
-        elif tdays and v <= tdays[-1]:
-            ck.error("maintenance.tamping_days", f"maintenance.tamping_days[{i}] = {v:g} d: tamping days must "
-                                                 "be strictly increasing")
-        else:
-            tdays.append(v)
     if m.strategy == "subsection" and tdays and limits is not None and not limits.has_level("alert"):
         ck.error("maintenance.strategy", "maintenance.strategy = 'subsection' with tamping_days tamps the "
                                          "sub-sections at or above the alert limit; there is no alert limit")
-    vals["maintenance"] = {**dump(m), "tamping_days": tdays}
-    mc = MaintenanceConfig(residual=m.residual, offset=to_si(m.residual_offset_mm, "mm"), ramp=m.ramp_m,
-                           tamping_days=tuple(tdays), automatic=m.automatic, strategy=m.strategy)
+    vals["maintenance"] = dump(m)
+    mc = si(m)
     return fc, mc, vals
 
 
 def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict, out: list, values: list):
-    """Validate one ``[[section]]`` of recordings; append its SectionConfig and values."""
+    """Validate one ``[[section]]`` of recordings (``recordings = [{ file = "...", date =
+    "2017-01-10" }, ...]`` instead of ``file``: one export per run, its columns named in
+    ``[measurement]``; day 0 is the first run); append its SectionConfig and values."""
     from .recording import parse_date
 
     if "file" in t:
@@ -1777,25 +1497,12 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
     s = ck.check(RECORDING_SECTION, {k: v for k, v in t.items() if k != "file"}, p)
     if s is None:
         return
-    if not isinstance(s.recordings, list) or not s.recordings:
-        ck.error(f"{p}.recordings", f"{p}.recordings = {show(s.recordings)}: must be a list of tables "
-                                    "[{ file = \"run1.csv\", date = \"2017-01-10\" }, ...], one per run")
-        return
     items, ok = [], True
-    for j, item in enumerate(s.recordings):
-        q = f"{p}.recordings[{j}]"
-        if not isinstance(item, dict):
-            ck.error(q, f"{q} = {show(item)}: must be a table {{ file = \"run.csv\", date = \"2017-01-10\" }}")
-            ok = False
-            continue
-        r = ck.check(RECORDING, item, q)
-        if r is None:
-            ok = False
-            continue
-        when, day = None, r.day
+    for j, r in enumerate(s.recordings):
+        q, when = f"{p}.recordings[{j}]", None
         if (r.date is None) == (r.day is None):
-            ck.error(q, f"{q}: give the run's date (year-month-day, e.g. date = \"2017-01-10\") or its day "
-                        "(day = 21), one of them")
+            ck.say(q, "give the run's date (year-month-day, e.g. date = \"2017-01-10\") or its day (day = 21), one of "
+                      "them")
             ok = False
         elif r.date is not None:
             try:
@@ -1803,9 +1510,8 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
             except ValueError as exc:
                 ck.error(f"{q}.date", str(exc))
                 ok = False
-        if not _is_file(_path(base_dir, r.file)):
-            ck.error(f"{q}.file", f"{q}.file = {r.file!r}: file not found ({_path(base_dir, r.file)})")
-        items.append((when, day, r.file, q))
+        ck.file(f"{q}.file", base_dir, r.file)
+        items.append((when, r.day, r.file, q))
     if not ok:
         return
     if len({w is None for w, _, _, _ in items}) > 1:
@@ -1823,12 +1529,7 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
         seen[d] = q
     items.sort(key=lambda it: it[1])
     name = s.name or Path(items[0][2]).stem
-    slug = slugify(name)
-    if slug in names:
-        ck.error(f"{p}.name", f"{p}.name = {name!r}: section names must be unique (also section[{names[slug]}])")
-        return
-    names[slug] = len(names)
-    if columns is None:
+    if not ck.unique(names, name, f"{p}.name", p, _UNIQUE_SECTION) or columns is None:
         return
     recs = tuple((d, f, w.isoformat() if w is not None else None) for w, d, f, _ in items)
     out.append(SectionConfig(name=name, file=", ".join(f for _, f, _ in recs), path=None, spacing=s.spacing_m,
@@ -1980,8 +1681,8 @@ def _paper_example() -> str:
         _c("railvti study configuration (TOML). Run it with:   railvti run @config_name@",
            "Units are in the key names; relative paths are relative to this file's folder.",
            "Rerunning the same command after an interruption resumes where the run stopped."),
-        ["", "[study]"], E(STUDY, {"name": "example study", "description": "The bundled SYNTHETIC example data: two "
-                                                                           "sections, with and without under-sleeper pads"}),
+        ["", "[study]"], E(STUDY, {"name": "example study", "description": (
+            "The bundled SYNTHETIC example data: two sections, with and without under-sleeper pads")}),
         [""], _c("One [[section]] per measured section. The file has the columns",
                  "  position_m, deflection_mm, geometry_day000_mm, geometry_day021_mm, ...",
                  "(one geometry column per recording-car run; the first run initialises the track).",
@@ -2033,7 +1734,8 @@ def _paper_example() -> str:
            "(first to last axle) before the first sleeper to 6 m plus its length after the last: a rail",
            "irregularity file must cover that (the example's files cover 30 m and 6 m, the 1/8 car's), or",
            "generate the profile ([rail_irregularity] spectrum = ...), which covers every vehicle."),
-        ["", "[settlement]"], E(law, {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6, "method": "synchronised"}),
+        ["", "[settlement]"], E(law, {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6,
+                                      "method": "synchronised"}),
         ["", "[variants]                    # optional: the same study for other rails / vehicles (paper Tables 3 "
              "and 4)"],
         E(VARIANTS, {"rails": ["rail_a", "UIC60", "rail_b"], "vehicles": ["vehicle_a", "locomotive", "vehicle_b"]},
@@ -2058,6 +1760,10 @@ def _paper_example() -> str:
 EXAMPLE_TOML = _paper_example()
 
 
+#: the examples of :func:`write_example` (``railvti init-config --example``)
+EXAMPLES = ("paper", "recording")
+
+
 def write_example(path="study.toml", force: bool = False, example: str = "paper") -> list:
     """Write the commented example config and the example CSVs next to it.
 
@@ -2070,87 +1776,41 @@ def write_example(path="study.toml", force: bool = False, example: str = "paper"
     """
     if example not in EXAMPLES:
         raise ValueError(f"example = {example!r}: the examples are {', '.join(map(repr, EXAMPLES))}")
+    import datetime
+    from importlib import resources
+
+    from .data.exports import EXAMPLE_DAYS, EXAMPLE_START_DATE, write_recording_exports
     from .data.synthetic import load_example_data
     from .io import write_measurements
-
-    from importlib import resources
 
     path = Path(path)
     if path.suffix.lower() != ".toml":
         path = path / "study.toml" if path.is_dir() or not path.suffix else path
-    if example == "recording":
-        return _write_recording_example(path, force)
     folder = path.parent
-    sections = list(load_example_data().values())
-    files = {s.name: folder / f"example_{s.name}.csv" for s in sections}
-    irr_files = {s.name: folder / f"example_rail_irregularity_{s.name}.csv" for s in sections}
-    targets = [path, *files.values(), *irr_files.values()]
-    if not force:
-        existing = [str(p) for p in targets if p.exists()]
-        if existing:
-            raise FileExistsError(", ".join(existing))
+    if example == "recording":
+        data = [folder / f"recording_{(EXAMPLE_START_DATE + datetime.timedelta(days=d)).isoformat()}.csv"
+                for d in EXAMPLE_DAYS]
+    else:
+        sections = list(load_example_data().values())
+        files = {s.name: folder / f"example_{s.name}.csv" for s in sections}
+        irr_files = {s.name: folder / f"example_rail_irregularity_{s.name}.csv" for s in sections}
+        data = [*files.values(), *irr_files.values()]
+    existing = [str(p) for p in [path, *data] if p.exists()]
+    if existing and not force:
+        raise FileExistsError(", ".join(existing))
     folder.mkdir(parents=True, exist_ok=True)
-    written = []
-    for sec in sections:
-        written.append(write_measurements(sec, files[sec.name]))
-    for name, f in irr_files.items():
-        written.append(atomic_write(f, resources.files("railvti.data").joinpath(f.name).read_text(encoding="utf-8")))
+    if example == "recording":
+        runs = write_recording_exports(folder)
+        items = "".join(f'    {{ file = "{Path(r["file"]).name}", date = "{r["date"]}" }},\n' for r in runs)
+        text = RECORDING_EXAMPLE_TOML.format(config_name=path.name, recordings=items)
+        return [atomic_write(path, text)] + [Path(r["file"]) for r in runs]
+    written = [write_measurements(sec, files[sec.name]) for sec in sections]
+    written += [atomic_write(f, resources.files("railvti.data").joinpath(f.name).read_text(encoding="utf-8"))
+                for f in irr_files.values()]
     text = EXAMPLE_TOML.format(config_name=path.name, usp=files["usp"].name, no_usp=files["no_usp"].name,
                                usp_irr=irr_files["usp"].name, no_usp_irr=irr_files["no_usp"].name)
-    written.insert(0, atomic_write(path, text))
-    return written
+    return [atomic_write(path, text)] + written
 
-
-
-def _read_recording_section(sc: SectionConfig):
-    """The :class:`railvti.io.MeasuredSection` of a section of recordings: each export read
-    (:func:`railvti.read_recording`), the runs synchronised with the first
-    (:func:`railvti.synchronise`), each brought onto the sleeper grid without aliasing
-    (:func:`railvti.recording.to_sleeper_grid`) over the stretch all runs cover. No deflection:
-    the track needs ``[track] assumed_*``."""
-    from .io import MeasuredSection, MeasurementFileError
-    from .recording import read_recording, to_sleeper_grid
-
-    cols = sc.recording_columns
-    files = sc.recording_files()
-    recs = [read_recording(path, position=cols.position, level=cols.level, rails=cols.rails, day=day, name=path.name)
-            for (day, _, _), path in zip(sc.recordings, files)]
-    report = None
-    where = f"recordings of section {sc.name!r} ({', '.join(str(f) for f in files)})"
-    if cols.synchronise and len(recs) > 1:
-        from .synchronisation import synchronise
-
-        try:
-            recs, report = synchronise(recs, reference=0)
-        except ValueError as exc:
-            raise MeasurementFileError(f"{where}: {exc}") from None
-    ends = []
-    for r in recs:
-        x = r.position[np.isfinite(r.level)]
-        ends.append((float(x[0]), float(x[-1])))
-    start, stop = max(a for a, _ in ends), min(b for _, b in ends)
-    if stop - start < sc.spacing:
-        raise MeasurementFileError(f"{where}: the runs do not overlap (they cover "
-                                   + ", ".join(f"{a:.6g}-{b:.6g} m" for a, b in ends)
-                                   + "); give runs of the same stretch of track")
-    levels, gaps = [], []
-    for r, f in zip(recs, files):
-        try:
-            grid, z, g = to_sleeper_grid(r, sc.spacing, start=start, stop=stop, interpolate_gaps=sc.interpolate_gaps)
-        except ValueError as exc:
-            raise MeasurementFileError(f"{f}: {exc}") from None
-        levels.append(z)
-        gaps += g
-    meta = {"source": where, "format": "recordings", "spacing_m": float(sc.spacing), "interpolated": True,
-            "gaps": gaps, "rows": int(sum(r.position.size for r in recs)),
-            "geometry_sources": [str(f) for f in files],
-            "dates": [w for _, _, w in sc.recordings], "synchronised": report is not None,
-            "recordings": [r.metadata for r in recs]}
-    if report is not None:
-        meta["synchronisation"] = report
-    return MeasuredSection(name=sc.name, positions=grid, deflection=None,
-                           days=np.array([d for d, _, _ in sc.recordings], float), geometry=np.array(levels),
-                           metadata=meta)
 
 
 def _recording_example() -> str:
@@ -2193,7 +1853,8 @@ def _recording_example() -> str:
           assumed_deflection_mm="a typical deflection of ballasted track without pads",
           assumed_stiffness_cov="the stiffness varies from sleeper to sleeper by about this much ...",
           assumed_stiffness_correlation_length_m="... over a few sleepers"),
-        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}), ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}),
+        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}),
+        ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}),
         ["", "[run]"], E(RUN, {"speed_kmh": 100.0, "dt_s": 1e-4, "days": "measurements"},
                          days="predict the days of the runs"),
         ["", "[traffic]"], E(TRAFFIC, {"mgt_per_day": 0.07, "axle_load_t": 21.0}),
@@ -2204,25 +1865,4 @@ def _recording_example() -> str:
 
 
 RECORDING_EXAMPLE_TOML = _recording_example()
-
-
-def _write_recording_example(path: Path, force: bool) -> list:
-    """The config of :data:`RECORDING_EXAMPLE_TOML` and its generated exports, next to it."""
-    from .data.exports import EXAMPLE_DAYS, EXAMPLE_START_DATE
-
-    import datetime as _dt
-
-    folder = path.parent
-    dates = [EXAMPLE_START_DATE + _dt.timedelta(days=d) for d in EXAMPLE_DAYS]
-    targets = [path] + [folder / f"recording_{d.isoformat()}.csv" for d in dates]
-    if not force:
-        existing = [str(p) for p in targets if p.exists()]
-        if existing:
-            raise FileExistsError(", ".join(existing))
-    from .data.exports import write_recording_exports
-
-    runs = write_recording_exports(folder)
-    items = "".join(f'    {{ file = "{Path(r["file"]).name}", date = "{r["date"]}" }},\n' for r in runs)
-    text = RECORDING_EXAMPLE_TOML.format(config_name=path.name, recordings=items)
-    return [atomic_write(path, text)] + [Path(r["file"]) for r in runs]
 
