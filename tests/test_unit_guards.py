@@ -422,3 +422,35 @@ def test_synchronise_max_offset_in_the_wrong_unit_is_refused():
     recs = [rv.Recording(position=x, level=1e-3 * np.sin(x / 7.0), day=0.0, name="a", metadata={})] * 2
     for bad in (20e3, 0.02):  # 20 km, and 20 m given in km
         _refused_or_warned(lambda: rv.synchronise(recs, max_offset=bad), "max_offset")
+
+
+@pytest.mark.parametrize("field, value, said", [
+    ("smoothing", 3000.0, "given in mm"),      # 3 m given in mm
+    ("height_mean", 2.0, "given in mm"),       # 2 mm given as m
+    ("tolerance", 0.01, "given in mm"),        # 0.01 mm given as m
+    ("max_iterations", 0, ">= 1"),
+    ("datum", "relative", "allowed are"),
+])
+def test_initialisation_settings_in_the_wrong_unit_are_refused(field, value, said):
+    with pytest.raises(ValueError, match=f"{field} = .*{said}"):
+        rv.InitialisationSettings(**{field: value})
+    deflection, geometry = np.full(40, 1.2e-3), np.zeros(40)
+    with pytest.raises(ValueError, match=field):   # the keywords of initialise() take the same path
+        rv.initialise(deflection, geometry, **{field: value})
+
+
+@pytest.mark.parametrize("field, value, said", [
+    ("map_smoothing", 12000.0, "given in mm"),
+    ("subsection_length", 25000.0, "given in mm"),
+    ("smoothing", 3000.0, "given in mm"),
+    ("s0", -3e-9, "> 0"),
+    ("tol", 2.0, "0 < tol < 1"),
+])
+def test_calibration_settings_in_the_wrong_unit_are_refused(field, value, said):
+    with pytest.raises(ValueError, match=f"{field} = .*{said}"):
+        rv.CalibrationSettings(**{field: value})
+
+
+def test_the_settings_defaults_are_accepted():
+    assert rv.CalibrationSettings(map_smoothing=0.0).map_smoothing == 0.0   # 0: no moving average
+    assert rv.InitialisationSettings(smoothing=3.0, height_mean=-1e-3).smoothing == 3.0

@@ -30,6 +30,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
 
+from ._plausible import check as check_plausible
 from ._validate import check_positive
 from .loop import LoopSettings, refuse, settings_of, take
 from .initialisation import initialise, track_heights
@@ -254,6 +255,17 @@ class CalibrationSettings:
     rail: Rail | None = None
     damping: object = 5e4
     smoothing: float | None = 3.0
+
+    def __post_init__(self):
+        check_positive("s0", self.s0, unit="mm per pass per kN^alpha")
+        if not 0.0 < check_positive("tol", self.tol) < 1.0:
+            raise ValueError(f"tol = {self.tol!r}: must be a relative tolerance, 0 < tol < 1")
+        if check_positive("map_smoothing", self.map_smoothing, unit="m", allow_zero=True) > 0:
+            check_plausible("wavelength", "map_smoothing", float(self.map_smoothing))
+        check_plausible("subsection_length", "subsection_length",
+                        check_positive("subsection_length", self.subsection_length, unit="m"))
+        if self.smoothing is not None:
+            check_plausible("wavelength", "smoothing", check_positive("smoothing", self.smoothing, unit="m"))
 
 
 def calibrate_settlement(sections, vehicle: Vehicle | None = None, speed: float = 100 / 3.6,

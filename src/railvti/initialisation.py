@@ -31,7 +31,7 @@ from scipy.sparse.linalg import spsolve
 from . import banded
 from ._plausible import check as check_plausible
 from ._plausible import largest, typical
-from ._validate import check_array, check_positive
+from ._validate import check_array, check_integer, check_number, check_positive
 from .sleeper import static_equivalent
 from .supports import check_supports, local_sensitivities
 from .track import (BANDWIDTH, STATIC_PADDING, Rail, Track, assemble, assemble_rail_band, element_stiffness,
@@ -227,6 +227,9 @@ def _check_geometry(geometry, size=None):
     return z
 
 
+_DATUMS = ("auto", "absolute", "mean-free")
+
+
 @dataclass(frozen=True)
 class InitialisationSettings:
     """How :func:`initialise` reads the measured geometry and fits the supports to it.
@@ -267,6 +270,17 @@ class InitialisationSettings:
     smoothing: float | None = None
     max_iterations: int = 50
     tolerance: float = 1e-7
+
+    def __post_init__(self):
+        # refused at construction, so a settings object shared by several calls is judged once,
+        # with the unit-slip guards of the config (mm given as m, um as m)
+        if self.datum not in _DATUMS:
+            raise ValueError(f"datum = {self.datum!r}: allowed are 'auto', 'absolute', 'mean-free'")
+        check_plausible("support_height", "height_mean", check_number("height_mean", self.height_mean, unit="m"))
+        if self.smoothing is not None:
+            check_plausible("wavelength", "smoothing", check_positive("smoothing", self.smoothing, unit="m"))
+        check_integer("max_iterations", self.max_iterations, 1)
+        check_plausible("fit_tolerance", "tolerance", check_positive("tolerance", self.tolerance, unit="m"))
 
     @classmethod
     def _of(cls, settings, keywords: dict):
