@@ -285,7 +285,15 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
                "forecast": {"years": 3, "output_interval_days": 60, "alert_sigma_mm": 0.8,
                             "intervention_sigma_mm": 1.0, "band_realisations": 2, "band_relative_std": 0.2},
                "maintenance": {"residual": 0.5, "automatic": True, "strategy": "subsection"}}
-    cfg = builtin_config(changes=changes, base_dir=tmp_path)
+    # the first 400 sleepers (240 m, two sub-sections of 100 m) of each bundled section, all its
+    # runs: what is checked is the plumbing (plan, forecast file, report, resume), which does not
+    # depend on the length; the whole sections took 4 times as long
+    from railvti.io import MeasuredSection
+    from railvti.studies import load_sections
+    n = 400
+    sections = [MeasuredSection(s.name, s.positions[:n], s.deflection[:n], s.days, s.geometry[:, :n], dict(s.metadata))
+                for s in load_sections()]
+    cfg = builtin_config(changes=changes, sections=sections, base_dir=tmp_path)
     r = run_study(cfg, resume=False)
     out = cfg.output.folder
     assert not r.errors
