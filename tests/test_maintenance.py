@@ -225,13 +225,16 @@ from railvti.settlement import Hettler
 lim = QualityLimits(alert_sigma=0.2e-3, intervention_sigma=0.25e-3)
 plan = Maintenance(PostTamping(0.3), tamping_days=(200.0,), limits=lim, automatic=True, strategy="subsection",
                    subsection_length=tm.L)
-h = tm._run(Hettler(r=tm._s_field() * 1e5), np.arange(0, 1501, 100.0), updates=4.0, maintenance=plan, checkpoint={ckpt!r})
+h = tm._run(Hettler(r=tm._s_field() * 1e5), np.arange(0, 801, 100.0), updates=4.0, maintenance=plan, checkpoint={ckpt!r})
 h.to_netcdf({out!r})
 """
 
 
 @pytest.mark.slow
 def test_resume_after_sigkill_is_bit_identical(tmp_path):
+    # 800 days (was 1500): the run tamps at day 200 and 7 more times up to day 752 (automatic,
+    # intervention limit), so the kill (after the first tamping) still has tampings on both sides;
+    # the loop is resumed and compared as before at half the cost
     ckpt, out = tmp_path / "loop.npz", tmp_path / "full.nc"
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(_SCRIPT.format(tests=os.path.dirname(__file__), ckpt=str(ckpt),
@@ -247,7 +250,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
                         t, tampings = float(z["t"]), int(z["care_event_day"].size)
                 except Exception:  # being replaced
                     t, tampings = 0.0, 0
-                if tampings >= 1 and t < 1300:
+                if tampings >= 1 and t < 700:
                     os.kill(proc.pid, signal.SIGKILL)
                     killed_at = (t, tampings)
                     break
@@ -265,7 +268,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
     lim = QualityLimits(alert_sigma=0.2e-3, intervention_sigma=0.25e-3)
     plan = Maintenance(PostTamping(0.3), tamping_days=(200.0,), limits=lim, automatic=True, strategy="subsection",
                        subsection_length=L)
-    full = _run(Hettler(r=_s_field() * 1e5), np.arange(0, 1501, 100.0), updates=4.0, maintenance=plan)
+    full = _run(Hettler(r=_s_field() * 1e5), np.arange(0, 801, 100.0), updates=4.0, maintenance=plan)
     assert full.sizes["tamping"] > killed_at[1]  # tampings before and after the kill
     for v in full.data_vars:
         if full[v].dtype.kind in "fiu":
