@@ -78,9 +78,12 @@ def test_sigma_band_converges_with_200_realisations():
     realisation scatters by CoV 20 % (25 % for 100 sleepers, where the 90th percentile moved by
     7 % with a 30 % settlement scatter). Run in this process (``scheduler="sync"``): the result
     does not depend on the workers (test_independent_of_workers_and_grouping), and a local
-    cluster's start-up only costs time.
+    cluster's start-up only costs time. dt = 4e-4 s (SETUP: 2e-4 s) costs a quarter less and
+    changes what is tested, the sampling convergence, by nothing that matters: the peak sleeper
+    forces change by less than 1e-4 between 4e-4 and 5e-5 s (docs/validation.md, time-step
+    convergence) and sigma on day 350 of the first realisations by 1e-5 relative.
     """
-    setup = dict(SETUP, n_sleepers=150, settlement_field=mc.LogNormalField(1.0, 0.2, 2.0))
+    setup = dict(SETUP, n_sleepers=150, settlement_field=mc.LogNormalField(1.0, 0.2, 2.0), dt=4e-4)
     out = mc.monte_carlo(200, seed=2024, sigma_limit=1.6e-3, scheduler="sync", realisations_per_task=25, **setup)
     b100 = mc.quality_bands(out.isel(realisation=slice(0, 100)), percentiles=(5, 50, 90, 95))
     b200 = mc.quality_bands(out, percentiles=(5, 50, 90, 95))
