@@ -25,8 +25,9 @@ def _compile(group: str) -> str:
         rv.simulate_pass(track, rv.Car.locomotive(), 30.0)
         rv.simulate_pass(rv.Track(stiffness=k, damping=c, height=h, supports=supports,
                                   two_layer=rv.TwoLayer.railfe_b70()), rv.Vehicle(), 30.0)
-        rv.static_deflection(track)
-        rv.loaded_geometry(track)
+        w, z = rv.static_deflection(track), rv.loaded_geometry(track)
+        if supports == "tensionless":  # its initialisation has a kernel of its own (local_sensitivities)
+            rv.initialise(w, z - z.mean(), datum="mean-free", supports="tensionless")
     return group
 
 
