@@ -225,13 +225,16 @@ from railvti.settlement import Hettler
 lim = QualityLimits(alert_sigma=0.2e-3, intervention_sigma=0.25e-3)
 plan = Maintenance(PostTamping(0.3), tamping_days=(200.0,), limits=lim, automatic=True, strategy="subsection",
                    subsection_length=tm.L)
-h = tm._run(Hettler(r=tm._s_field() * 1e5), np.arange(0, 1501, 100.0), updates=4.0, maintenance=plan, checkpoint={ckpt!r})
+h = tm._run(Hettler(r=tm._s_field() * 1e5), np.arange(0, 801, 100.0), updates=4.0, maintenance=plan, checkpoint={ckpt!r})
 h.to_netcdf({out!r})
 """
 
 
 @pytest.mark.slow
 def test_resume_after_sigkill_is_bit_identical(tmp_path):
+    # 800 days (was 1500): the run tamps at day 200 and 7 more times up to day 752 (automatic,
+    # intervention limit), so the kill (after the first tamping) still has tampings on both sides;
+    # the loop is resumed and compared as before at half the cost
     ckpt, out = tmp_path / "loop.npz", tmp_path / "full.nc"
     script = tmp_path / "run.py"
     script.write_text(textwrap.dedent(_SCRIPT.format(tests=os.path.dirname(__file__), ckpt=str(ckpt),
@@ -247,7 +250,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
                         t, tampings = float(z["t"]), int(z["care_event_day"].size)
                 except Exception:  # being replaced
                     t, tampings = 0.0, 0
-                if tampings >= 1 and t < 1300:
+                if tampings >= 1 and t < 700:
                     os.kill(proc.pid, signal.SIGKILL)
                     killed_at = (t, tampings)
                     break
@@ -265,7 +268,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
     lim = QualityLimits(alert_sigma=0.2e-3, intervention_sigma=0.25e-3)
     plan = Maintenance(PostTamping(0.3), tamping_days=(200.0,), limits=lim, automatic=True, strategy="subsection",
                        subsection_length=L)
-    full = _run(Hettler(r=_s_field() * 1e5), np.arange(0, 1501, 100.0), updates=4.0, maintenance=plan)
+    full = _run(Hettler(r=_s_field() * 1e5), np.arange(0, 801, 100.0), updates=4.0, maintenance=plan)
     assert full.sizes["tamping"] > killed_at[1]  # tampings before and after the kill
     for v in full.data_vars:
         if full[v].dtype.kind in "fiu":
@@ -281,11 +284,21 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
     from railvti.runner import run_study
     changes = {"settlement": {"s": 4e-9}, "variants": {"rails": [], "vehicles": []},
                "run": {"updates": 30, "subsection_length_m": 100.0, "dt_s": 2e-4},
-               "output": {"markdown": False},
+               # no figures: a forecast study's figures are drawn and checked in the browser in
+               # test_report_reading (its forecast study); here they took 40 % of the time
+               "output": {"markdown": False, "figures": False},
                "forecast": {"years": 3, "output_interval_days": 60, "alert_sigma_mm": 0.8,
                             "intervention_sigma_mm": 1.0, "band_realisations": 2, "band_relative_std": 0.2},
                "maintenance": {"residual": 0.5, "automatic": True, "strategy": "subsection"}}
-    cfg = builtin_config(changes=changes, base_dir=tmp_path)
+    # the first 400 sleepers (240 m, two sub-sections of 100 m) of each bundled section, all its
+    # runs: what is checked is the plumbing (plan, forecast file, report, resume), which does not
+    # depend on the length; the whole sections took 4 times as long
+    from railvti.io import MeasuredSection
+    from railvti.studies import load_sections
+    n = 400
+    sections = [MeasuredSection(s.name, s.positions[:n], s.deflection[:n], s.days, s.geometry[:, :n], dict(s.metadata))
+                for s in load_sections()]
+    cfg = builtin_config(changes=changes, sections=sections, base_dir=tmp_path)
     r = run_study(cfg, resume=False)
     out = cfg.output.folder
     assert not r.errors
