@@ -54,7 +54,7 @@ from .track import (STATIC_PADDING, Track, assemble_rail_band, element_stiffness
                     unloaded_state)
 from .vehicle import _static_wheel_loads
 from .window import (FREE, CONTACT, RESTING, MAX_ACTIVE_SET, _contact_gauss_seidel, _unit_load_response,
-                     _newmark_update, _window_load, newmark_constants, shift)
+                     _window_load, newmark_constants, shift)
 
 __all__ = ["static_solution", "two_layer_window", "two_layer_pass", "WindowProfile"]
 
@@ -306,18 +306,31 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
 
 
 # ----------------------------------------------------------------------------- kernel
+#: Rows of the window's node-wise array (node index last): the sleeper's Newmark predictors, its
+#: step coefficients (:func:`_coefficients`: effective rail diagonal, sleeper deflection in the
+#: rail's), the node's constants (pad ``K_p``, ``c_p``; ballast ``K_b``, ``k_b d``, ``c_b``; static
+#: pad force, sleeper deflection and ballast compression) and its peaks.
+(_Y1, _Y2, _A00, _CV0, _CV1, _CV2, _CV3, _CV4, _KP, _CP, _KB, _KBD, _CB, _PAD, _Y0, _D,
+ _PKP, _PKY) = range(18)
+_ROWS = 18
+#: Loops over the window run over its node count rounded up to this (the nodes beyond it held at
+#: zero): the vectorised loops then need no scalar remainder, which at 20-40 nodes was a third
+#: of their time.
+_LANES = 4
+
+
 @nb.njit(cache=True, nogil=True)
-def _coefficients(j, g, state, kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail0, a00, Cv, Ce):
-    """Node ``j`` (track node ``g``) of the window in ballast ``state``: its share ``a00[j]`` of the
-    rail's effective diagonal, and the step's sleeper deflection ``v = Cv[0] w + Cv[1] y1 + Cv[2]
-    y2 + Cv[3] z + Cv[4]`` and rail load ``e = Ce[0] y1 + Ce[1] y2 + Ce[2] z + Ce[3]`` in the
-    sleeper's Newmark predictors ``y1, y2`` and the rail's ``z`` (module notes: ``K_p = k_p +
-    a1 c_p``, ``D = a0 m_s + K_p + K_b``; a resting sleeper is held at ``v = -d``)."""
+def _coefficients(j, g, state, kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail0, S):
+    """Node ``j`` (track node ``g``) of the window in ballast ``state``: its share ``S[_A00, j]``
+    of the rail's effective diagonal, and the step's sleeper deflection ``v = Cv0 w + Cv1 y1 +
+    Cv2 y2 + Cv3 z + Cv4`` in the rail's ``w``, the sleeper's Newmark predictors ``y1, y2`` and
+    the rail's ``z`` (module notes: ``K_p = k_p + a1 c_p``, ``D = a0 m_s + K_p + K_b``; a resting
+    sleeper is held at ``v = -d``). The sleeper's load on the rail is then ``K_p h + c_p (z -
+    y2)`` with ``h`` the part of ``v`` without ``w``, in every state."""
     Kp = kp[g] + a1c * cp[g]
     if state == RESTING:
-        a00[j] = a_rail0 + Kp
-        Cv[0, j], Cv[1, j], Cv[2, j], Cv[3, j], Cv[4, j] = 0.0, 0.0, 0.0, 0.0, -d[g]
-        Ce[0, j], Ce[1, j], Ce[2, j], Ce[3, j] = 0.0, -cp[g], cp[g], -Kp * d[g]
+        S[_A00, j] = a_rail0 + Kp
+        S[_CV0, j], S[_CV1, j], S[_CV2, j], S[_CV3, j], S[_CV4, j] = 0.0, 0.0, 0.0, 0.0, -d[g]
         return
     below = a0c * ms[g]  # a0 m_s (+ K_b), apart from K_p: a stiff pad then loses no digits
     c2 = cp[g]
@@ -327,10 +340,39 @@ def _coefficients(j, g, state, kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail0, a0
         c2 += cb[g]
         e0 -= kb[g] * d[g]
     D = Kp + below
-    al = Kp / D
-    a00[j] = a_rail0 + Kp * below / D
-    Cv[0, j], Cv[1, j], Cv[2, j], Cv[3, j], Cv[4, j] = al, ms[g] / D, c2 / D, -cp[g] / D, e0 / D
-    Ce[0, j], Ce[1, j], Ce[2, j], Ce[3, j] = al * ms[g], al * c2 - cp[g], cp[g] - al * cp[g], al * e0
+    S[_A00, j] = a_rail0 + Kp * below / D
+    S[_CV0, j], S[_CV1, j], S[_CV2, j], S[_CV3, j], S[_CV4, j] = Kp / D, ms[g] / D, c2 / D, -cp[g] / D, e0 / D
+
+
+@nb.njit(cache=True, nogil=True)
+def _join(j, g, state, track, a1c, a0c, a_rail0, S):
+    """Node ``j`` of the window becomes track node ``g``, at its unloaded state, in ``state``."""
+    kb, cb, kp, cp, ms, d, rb0, a0, y0, tl, Kp, Kb, kbd, pad0 = track
+    S[_Y1, j] = 0.0
+    S[_Y2, j] = 0.0
+    S[_KP, j], S[_CP, j], S[_KB, j], S[_KBD, j], S[_CB, j] = Kp[g], cp[g], Kb[g], kbd[g], cb[g]
+    S[_PAD, j], S[_Y0, j], S[_D, j] = pad0[g], y0[g], d[g]
+    _coefficients(j, g, state, kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail0, S)
+
+
+@nb.njit(cache=True, nogil=True)
+def _clear_tail(nw, nvp, S, st, pkb, rail_y, fd, fr, gd, gr):
+    """Zero the padding nodes ``nw .. nvp - 1`` of the window (and the rail's predictor node
+    beyond them), free ballast: the loops over ``nvp`` nodes then leave them at zero."""
+    for j in range(nw, nvp):
+        for r in range(_ROWS):
+            S[r, j] = 0.0
+        st[j] = FREE
+        fd[j] = 0.0
+        fr[j] = 0.0
+        for a in range(gd.shape[0]):
+            pkb[a, j] = 0.0
+            for mm in range(4):
+                gd[a, mm, j] = 0.0
+                gr[a, mm, j] = 0.0
+    for i in range(nw + 1, nvp + 2):
+        for r in range(4):
+            rail_y[r, i] = 0.0
 
 
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
@@ -345,40 +387,33 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     z0, zc, Az, Av, Aa, zu, wdof = vehicle
     B = Bc.reshape(2, 2)
     gamma = 0.5
-    nm = newmark_constants(dt)
-    a0c, a1c, a2c, a3c, a4c, a5c = nm
+    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
+    c2z = 2.0 * a1c
+    cyu = 4.0 * a0c + 2.0 * p * a1c
     nax = offset.shape[0]
     nbd = z0.shape[0]
     n_nodes = kb.shape[0]
     tol = 1e-9 * P0.max()
+    nv = (nv + _LANES - 1) // _LANES * _LANES
 
-    # rail: node-wise window state with one always-zero node either side (index j + 1 is node j)
-    ud = np.zeros(nv + 2)
-    ur = np.zeros(nv + 2)
-    vd = np.zeros(nv + 2)
-    vr = np.zeros(nv + 2)
-    ad = np.zeros(nv + 2)
-    ar = np.zeros(nv + 2)
-    Yd = np.zeros(nv + 2)
-    Yr = np.zeros(nv + 2)
-    Zd = np.zeros(nv + 2)
-    Zr = np.zeros(nv + 2)
-    # sleepers of the window: perturbation from the unloaded state, its rates, ballast state
-    st = np.zeros(nv, np.int64)
-    y1 = np.zeros(nv)
-    y2 = np.zeros(nv)
-    Cv = np.zeros((5, nv))
-    Ce = np.zeros((4, nv))
-    vn = np.zeros(nv)
+    # rail: the predictor parts of the effective load (as window.single_window_kernel), node-wise
+    # with one always-zero node either side (index j + 1 is node j)
+    rail_y = np.zeros((4, nv + 2))
+    Yd, Yr, Zd, Zr = rail_y[0], rail_y[1], rail_y[2], rail_y[3]
+    S = np.zeros((_ROWS, nv))
+    y1, y2, a00 = S[_Y1], S[_Y2], S[_A00]
+    Cv0, Cv1, Cv2, Cv3, Cv4 = S[_CV0], S[_CV1], S[_CV2], S[_CV3], S[_CV4]
+    wKp, wcp, wKb, wkbd, wcb, wpad, wy0, wd = S[_KP], S[_CP], S[_KB], S[_KBD], S[_CB], S[_PAD], S[_Y0], S[_D]
+    pkp, pky = S[_PKP], S[_PKY]
+    st = np.full(nv, FREE, np.int64)
     flag = np.zeros(nv, np.int64)
     fl = np.zeros(nv, np.bool_)
+    vn = np.zeros(nv)
     Rb = np.zeros(nv)
-    cs = np.zeros(nv)
-    es = np.zeros(nv)
     Rf = np.zeros(nv)
     hv = np.zeros(nv)
-    rbh = np.zeros(nv)
-    a00 = np.zeros(nv)
+    es = np.zeros(nv)
+    cs = np.zeros(nv)
     rd = np.zeros(nv)
     rr = np.zeros(nv)
     fd = np.zeros(nv)
@@ -391,6 +426,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     qrf = np.zeros((4, nv))
     gd = np.zeros((nax, 4, nv))
     gr = np.zeros((nax, 4, nv))
+    pkb = np.zeros((nax, nv))
     jbr = np.full(nax, -1, np.int64)
     Nf = np.zeros((nax, 4))
     ebay = np.zeros(nax, np.int64)
@@ -399,29 +435,24 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     for a in range(nax):
         for g_ in range(n_nodes):
             peak_ax[a, g_] = rb0[g_]
-    peak_pad = rb0 - ms * 9.81
+    peak_pad = pad0.copy()
     peak_y = y0.copy()
     for j in range(nw):
-        ud[j + 1] = u0d[j]
-        ur[j + 1] = u0r[j]
-        Zd[j + 1] = a1c * u0d[j]
+        g_ = start + j
+        Zd[j + 1] = a1c * u0d[j]  # at rest: y1 = a0 u, y2 = a1 u
         Zr[j + 1] = a1c * u0r[j]
         Yd[j + 1] = a0c * u0d[j] + p * Zd[j + 1]
         Yr[j + 1] = a0c * u0r[j] + p * Zr[j + 1]
-        y1[j] = a0c * v0[j]  # at rest: the sleeper's Newmark predictors
-        y2[j] = a1c * v0[j]
         st[j] = state0[j]
-        _coefficients(j, start + j, st[j], kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail[0], a00, Cv, Ce)
-    # the window's peaks, kept window-local (contiguous, no aliasing with the track's arrays: the
-    # loops vectorise) and handed to the track's when a node leaves the window
-    pkb = np.empty((nax, nv))
-    pkp = np.empty(nv)
-    pky = np.empty(nv)
-    for j in range(nw):
+        _join(j, g_, st[j], track, a1c, a0c, a_rail[0], S)
+        y1[j] = a0c * v0[j]  # the sleeper at rest, deflected by v0 from its unloaded state
+        y2[j] = a1c * v0[j]
+        # the window's peaks are kept in its own arrays, handed to the track's when a node leaves
         for a in range(nax):
-            pkb[a, j] = peak_ax[a, start + j]
-        pkp[j] = peak_pad[start + j]
-        pky[j] = peak_y[start + j]
+            pkb[a, j] = peak_ax[a, g_]
+        pkp[j] = peak_pad[g_]
+        pky[j] = peak_y[g_]
+    nvp = (nw + _LANES - 1) // _LANES * _LANES
 
     z = z0.copy()
     zdv = np.zeros(nbd)
@@ -464,42 +495,37 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         # --- the window follows the leading axle: nodes leave it behind, unloaded nodes
         # join it ahead (module notes; _window_bounds)
         e = min(int((x - offset[0] - x_nodes0) / l + 1e-12), n_nodes - 1)
+        moved = False
         while start < lo_n[e]:
             for a in range(nax):
                 peak_ax[a, start] = max(peak_ax[a, start], pkb[a, 0])
             peak_pad[start] = max(peak_pad[start], pkp[0])
             peak_y[start] = max(peak_y[start], pky[0])
-            for arr in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
-                shift(arr, nw)
+            for r in range(4):
+                shift(rail_y[r], nw)
             for j in range(nw - 1):
+                for r in range(_ROWS):
+                    S[r, j] = S[r, j + 1]
                 for a in range(nax):
                     pkb[a, j] = pkb[a, j + 1]
-                pkp[j] = pkp[j + 1]
-                pky[j] = pky[j + 1]
-                y1[j] = y1[j + 1]
-                y2[j] = y2[j + 1]
                 st[j] = st[j + 1]
-                a00[j] = a00[j + 1]
-                for c_ in range(5):
-                    Cv[c_, j] = Cv[c_, j + 1]
-                for c_ in range(4):
-                    Ce[c_, j] = Ce[c_, j + 1]
             start += 1
             nw -= 1
-            factored = False
-            lo_c = -1
+            moved = True
         while start + nw - 1 < hi_n[e]:
             j = nw
             g_ = start + j
-            nw += 1
-            y1[j] = 0.0
-            y2[j] = 0.0
             st[j] = CONTACT if (not tl or d[g_] > 0.0) else FREE
+            _join(j, g_, st[j], track, a1c, a0c, a_rail[0], S)
             for a in range(nax):
                 pkb[a, j] = peak_ax[a, g_]
             pkp[j] = peak_pad[g_]
             pky[j] = peak_y[g_]
-            _coefficients(j, g_, st[j], kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail[0], a00, Cv, Ce)
+            nw += 1
+            moved = True
+        if moved:
+            nvp = (nw + _LANES - 1) // _LANES * _LANES
+            _clear_tail(nw, nvp, S, st, pkb, rail_y, fd, fr, gd, gr)
             factored = False
             lo_c = -1
         # --- axles: bays and shape functions
@@ -528,16 +554,14 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             for m in range(nbd):
                 s_ += Az[i, m] * z[m] + Av[i, m] * zdv[m] + Aa[i, m] * zdd[m]
             zfree[i] = s_
-        # the sleepers' part of the effective load, and the rail's, once per step: a change
-        # of state below changes only its own node's terms (updated there)
-        # (loops that write one array and read few: they vectorise)
-        for j in range(nw):
-            es[j] = (Ce[0, j] * y1[j] + Ce[1, j] * y2[j]) + (Ce[2, j] * Zd[j + 1] + Ce[3, j])
-        for j in range(nw):
-            hv[j] = (Cv[1, j] * y1[j] + Cv[2, j] * y2[j]) + (Cv[3, j] * Zd[j + 1] + Cv[4, j])
-        for j in range(nw):
-            rbh[j] = kbd[start + j] - cb[start + j] * y2[j]
-        _window_load(Mg, Mc, Kg, Kc, q, Yd, Yr, Zd, Zr, cs, es, rd, rr, nw)
+        # the sleepers' part of the effective load, once per step (a change of state below
+        # updates its own node's): h, the sleeper's deflection apart from the rail's, and the
+        # load K_p h + c_p (z - y2) through the pad
+        for j in range(nvp):
+            h_ = (Cv1[j] * y1[j] + Cv2[j] * y2[j]) + (Cv3[j] * Zd[j + 1] + Cv4[j])
+            hv[j] = h_
+            es[j] = wKp[j] * h_ + wcp[j] * (Zd[j + 1] - y2[j])
+        _window_load(Mg, Mc, Kg, Kc, q, Yd, Yr, Zd, Zr, cs, es, rd, rr, nvp)
         rounds = 0
         while True:
             if not factored:
@@ -573,22 +597,22 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             else:
                 _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn)
                 n_gs += 1
-            # the rail under the contact forces (one loop per wheel: vectorised over the
-            # nodes), the sleepers, and the spring-damper's force at their deflection (the
-            # ballast's force in contact)
+            # the rail under the contact forces (a chain of multiply-adds per node, as in
+            # window.single_window_kernel), the sleepers, and the spring-damper's force at
+            # their deflection (the ballast's force in contact)
             c0, c1, c2, c3 = Pn[0] * Nf[0, 0], Pn[0] * Nf[0, 1], Pn[0] * Nf[0, 2], Pn[0] * Nf[0, 3]
-            for j in range(nw):
-                td[j] = fd[j] + ((c0 * gd[0, 0, j] + c1 * gd[0, 1, j]) + (c2 * gd[0, 2, j] + c3 * gd[0, 3, j]))
-                tr[j] = fr[j] + ((c0 * gr[0, 0, j] + c1 * gr[0, 1, j]) + (c2 * gr[0, 2, j] + c3 * gr[0, 3, j]))
+            for j in range(nvp):
+                td[j] = fd[j] + c0 * gd[0, 0, j] + c1 * gd[0, 1, j] + c2 * gd[0, 2, j] + c3 * gd[0, 3, j]
+                tr[j] = fr[j] + c0 * gr[0, 0, j] + c1 * gr[0, 1, j] + c2 * gr[0, 2, j] + c3 * gr[0, 3, j]
             for a in range(1, nax):
                 c0, c1, c2, c3 = Pn[a] * Nf[a, 0], Pn[a] * Nf[a, 1], Pn[a] * Nf[a, 2], Pn[a] * Nf[a, 3]
-                for j in range(nw):
-                    td[j] += (c0 * gd[a, 0, j] + c1 * gd[a, 1, j]) + (c2 * gd[a, 2, j] + c3 * gd[a, 3, j])
-                    tr[j] += (c0 * gr[a, 0, j] + c1 * gr[a, 1, j]) + (c2 * gr[a, 2, j] + c3 * gr[a, 3, j])
-            for j in range(nw):
-                vn[j] = Cv[0, j] * td[j] + hv[j]
-            for j in range(nw):
-                Rb[j] = Kb[start + j] * vn[j] + rbh[j]
+                for j in range(nvp):
+                    td[j] = td[j] + c0 * gd[a, 0, j] + c1 * gd[a, 1, j] + c2 * gd[a, 2, j] + c3 * gd[a, 3, j]
+                    tr[j] = tr[j] + c0 * gr[a, 0, j] + c1 * gr[a, 1, j] + c2 * gr[a, 2, j] + c3 * gr[a, 3, j]
+            for j in range(nvp):
+                v = Cv0[j] * td[j] + hv[j]
+                vn[j] = v
+                Rf[j] = wKb[j] * v + (wkbd[j] - wcb[j] * y2[j])
             if not tl:
                 rounds = 1
                 break
@@ -596,15 +620,14 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             # vectorises) flags the nodes that may change (any resting one; in contact: lifted or
             # pulling; free: pressed), the rest of the check runs on those only
             nflag = 0
-            for j in range(nw):
-                dv = d[start + j] + vn[j]
-                R = Rb[j]
+            for j in range(nvp):
+                dv = wd[j] + vn[j]
+                R = Rf[j]
                 s_ = st[j]
                 f_ = ((s_ == RESTING) | ((s_ == CONTACT) & ((dv <= 0.0) | (R < -tol)))
                       | ((s_ == FREE) & (dv > 0.0) & (R > tol)))
                 fl[j] = f_
                 nflag += f_
-                Rf[j] = R
                 # the law's max(0, .): forces within the tolerance below zero count as zero
                 Rb[j] = max(R, 0.0) * (s_ != FREE)
             if nflag > 0:
@@ -644,11 +667,12 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
                         resting_events += 1
                     st[j] = new
                     a_old = a00[j]
-                    _coefficients(j, g_, new, kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail[0], a00, Cv, Ce)
-                    e_new = (Ce[0, j] * y1[j] + Ce[1, j] * y2[j]) + (Ce[2, j] * Zd[j + 1] + Ce[3, j])
+                    _coefficients(j, g_, new, kb, cb, kp, cp, ms, d, rb0, a1c, a0c, a_rail[0], S)
+                    h_ = (Cv1[j] * y1[j] + Cv2[j] * y2[j]) + (Cv3[j] * Zd[j + 1] + Cv4[j])
+                    e_new = wKp[j] * h_ + wcp[j] * (Zd[j + 1] - y2[j])
                     rd[j] += e_new - es[j]
                     es[j] = e_new
-                    hv[j] = (Cv[1, j] * y1[j] + Cv[2, j] * y2[j]) + (Cv[3, j] * Zd[j + 1] + Cv[4, j])
+                    hv[j] = h_
                     if a00[j] != a_old:
                         factored = False
                         if lo_c < 0:
@@ -663,6 +687,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
                 raise RuntimeError("two-layer pass: the ballast states did not settle in a step; reduce dt")
         total_rounds += rounds - 1
         max_rounds = max(max_rounds, rounds - 1)
+        rb = Rb if tl else Rf
         # --- the accepted step: vehicle, rail, sleepers, forces
         for i in range(nbd):
             zn = zfree[i]
@@ -672,40 +697,51 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             zdv[i] = zdv[i] + dt * ((1.0 - gamma) * zdd[i] + gamma * an)
             zdd[i] = an
             z[i] = zn
-        # the sleepers' update in their Newmark predictors alone (as the rail's in
-        # window.single_window_kernel: with a3 = a4 = 1, a5 = 0 and a1 a2 = 2 a0,
-        # y2' = 2 a1 v' - y2 and y1' = 4 a0 v' - a2 y2 - y1), the pad force and the peaks
-        for j in range(nw):
-            g_ = start + j
-            pkp[j] = max(pkp[j], pad0[g_] + Kp[g_] * (td[j] - vn[j]) - cp[g_] * (Zd[j + 1] - y2[j]))
-        for j in range(nw):
-            pky[j] = max(pky[j], y0[start + j] + vn[j])
-        for j in range(nw):
-            y1[j] = (4.0 * a0c * vn[j] - y1[j]) - a2c * y2[j]
-        for j in range(nw):
-            y2[j] = 2.0 * a1c * vn[j] - y2[j]
-        _newmark_update(td, ud, vd, ad, Yd, Zd, nw, nm, p, dt)
-        _newmark_update(tr, ur, vr, ar, Yr, Zr, nw, nm, p, dt)
+        # the pad force and the sleeper's deflection (their peaks), then the sleepers' and the
+        # rail's update in their Newmark predictors alone (as in window.single_window_kernel:
+        # with a3 = a4 = 1, a5 = 0 and a1 a2 = 2 a0, y2' = 2 a1 v' - y2, y1' = 4 a0 v' - a2 y2 - y1,
+        # and the rail's Y' = (4 a0 + 2 p a1) u' - Y - a2 Z, Z' = 2 a1 u' - Z)
+        for j in range(nvp):
+            pkp[j] = max(pkp[j], wpad[j] + wKp[j] * (td[j] - vn[j]) - wcp[j] * (Zd[j + 1] - y2[j]))
+            pky[j] = max(pky[j], wy0[j] + vn[j])
+        for j in range(nvp):
+            v = vn[j]
+            yo = y2[j]
+            y2[j] = c2z * v - yo
+            y1[j] = (4.0 * a0c * v - y1[j]) - a2c * yo
+        for j in range(nvp):
+            i = j + 1
+            t = td[j]
+            zo = Zd[i]
+            Zd[i] = c2z * t - zo
+            Yd[i] = (cyu * t - Yd[i]) - a2c * zo
+        for j in range(nvp):
+            i = j + 1
+            t = tr[j]
+            zo = Zr[i]
+            Zr[i] = c2z * t - zo
+            Yr[i] = (cyu * t - Yr[i]) - a2c * zo
         # a node's force is attributed to the nearest axle of the window
         if nax == 1:
-            for j in range(nw):
-                pkb[0, j] = max(pkb[0, j], Rb[j])
-        cut[0] = 0
-        for i in range(1, nax):
-            ab = nax - i
-            mid = 0.5 * (sax[ab] + sax[ab - 1]) - start
-            cut[i] = min(max(int(np.floor(mid)) + 1, 0), nw)
-        cut[nax] = nw
-        for i in range(nax if nax > 1 else 0):
-            ab = nax - 1 - i
-            for j in range(cut[i], cut[i + 1]):
-                pkb[ab, j] = max(pkb[ab, j], Rb[j])
+            for j in range(nvp):
+                pkb[0, j] = max(pkb[0, j], rb[j])
+        else:
+            cut[0] = 0
+            for i in range(1, nax):
+                ab = nax - i
+                mid = 0.5 * (sax[ab] + sax[ab - 1]) - start
+                cut[i] = min(max(int(np.floor(mid)) + 1, 0), nw)
+            cut[nax] = nw
+            for i in range(nax):
+                ab = nax - 1 - i
+                for j in range(cut[i], cut[i + 1]):
+                    pkb[ab, j] = max(pkb[ab, j], rb[j])
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[wdof[a]]
         for m in range(nh):
             g_ = hist_nodes[m]
-            hist[n, m] = Rb[g_ - start] if start <= g_ < start + nw else rb0[g_]
+            hist[n, m] = rb[g_ - start] if start <= g_ < start + nw else rb0[g_]
     for j in range(nw):
         for a in range(nax):
             peak_ax[a, start + j] = max(peak_ax[a, start + j], pkb[a, j])
