@@ -149,6 +149,20 @@ class WindowProfile(int):
         return obj
 
 
+class AdaptiveWindow(int):
+    """The default moving window of a tensionless two-layer track (:func:`two_layer_window`):
+    the least half-window [sleepers] (an ``int``), and ``tol``: the window's ends follow the
+    rail's response at them (a node joins ahead while the edge node moves by more than ``tol``
+    of the rail under the wheels; a node leaves behind once below it)."""
+
+    tol: float
+
+    def __new__(cls, least, tol):
+        obj = super().__new__(cls, int(least))
+        obj.tol = float(tol)
+        return obj
+
+
 def two_layer_window(track: Track, load: float = 103e3) -> int:
     """Default moving window [sleepers either side] of a two-layer track.
 
@@ -252,6 +266,8 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
     x_nodes0 = -n_before * l
     nspan = int(np.ceil(span / l - 1e-9))
     lo_n, hi_n = _window_bounds(window, n_nodes, edge, nspan)
+    grow_tol = float(getattr(window, "tol", 0.0))
+    back_tol = float(getattr(window, "back_tol", grow_tol))
     e0 = int(np.floor((x_start - offsets[0] - x_nodes0) / l + 1e-12))
     start0, nw = int(lo_n[e0]), int(hi_n[e0] - lo_n[e0] + 1)
     # static start: track and vehicle in equilibrium, the window held at the unloaded state
@@ -285,7 +301,8 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
     P, zw, peak_ax, peak_pad, peak_y, hist, stats = _two_layer_kernel(
         (kb, cb, kp, cp, ms, d, rb0, a0, y0, tl, kp + a1c * cp, kb + a1c * cb, kb * d, rb0 - ms * G),
         node_blocks(rail, l, a0c, a1c),
-        (l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start0, nw, int(np.max(hi_n - lo_n)) + 1),
+        (l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start0, nw,
+         n_nodes if grow_tol > 0.0 else int(np.max(hi_n - lo_n)) + 1, grow_tol, back_tol, float(getattr(window, 'vel_w', 0.0))),
         (u[0::2].copy(), u[1::2].copy(), v0, state0),
         (offsets, rough, Gc, P0),
         (z0, zc, Az, Av, Aa, zu, wd), hist_nodes)
@@ -302,7 +319,7 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
         info=dict(window=window, padding=(n_before, n_after), coupling="condensed", dt=dt, speed=speed,
                   n_steps=n_steps, lead_in=lead_in, lead_out=lead_out, newmark=(NEWMARK_BETA, NEWMARK_GAMMA),
                   kernel="two-layer", supports=track.supports, active_set_rounds=int(stats[0]),
-                  max_rounds_per_step=int(stats[1]), resting_events=int(stats[2]), gauss_seidel_steps=int(stats[3])))
+                  max_rounds_per_step=int(stats[1]), resting_events=int(stats[2]), gauss_seidel_steps=int(stats[3]), widest=int(stats[4]), mean_front=stats[5] / n_steps, mean_back=stats[6] / n_steps))
 
 
 # ----------------------------------------------------------------------------- kernel
@@ -381,7 +398,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     per axle, peak pad force, peak sleeper deflection, ballast force history, stats)``."""
     kb, cb, kp, cp, ms, d, rb0, a0, y0, tl, Kp, Kb, kbd, pad0 = track
     Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
-    l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start, nw, nv = geometry
+    l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start, nw, nv, grow_tol, back_tol, vel_w = geometry
     u0d, u0r, v0, state0 = window0
     offset, rough, Gc, P0 = axles
     z0, zc, Az, Av, Aa, zu, wdof = vehicle
@@ -453,6 +470,13 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         pkp[j] = peak_pad[g_]
         pky[j] = peak_y[g_]
     nvp = (nw + _LANES - 1) // _LANES * _LANES
+    for j in range(nw):
+        td[j] = u0d[j]
+        tr[j] = u0r[j]
+    scale = np.max(np.abs(u0d[:nw]))
+    widest = 0
+    sum_front = 0
+    sum_back = 0
 
     z = z0.copy()
     zdv = np.zeros(nbd)
@@ -496,7 +520,23 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         # join it ahead (module notes; _window_bounds)
         e = min(int((x - offset[0] - x_nodes0) / l + 1e-12), n_nodes - 1)
         moved = False
-        while start < lo_n[e]:
+        n_drop = 0
+        n_grow = 0
+        if grow_tol > 0.0:
+            # the window's ends follow the rail's response at them (AdaptiveWindow): the last
+            # node joins ahead while the edge node moves by more than grow_tol of the rail under
+            # the wheels, the first leaves behind once it and its neighbour are below that
+            thr = grow_tol * scale
+            thb = back_tol * scale
+            if start + nw < n_nodes and max(abs(td[nw - 1]), l * abs(tr[nw - 1])) > thr:
+                n_grow = 1
+            tv = l / speed
+            if (start < lo_n[e] and max(abs(td[0]), l * abs(tr[0]), vel_w * tv * abs(Zd[1] - a1c * td[0])) <= thb
+                    and max(abs(td[1]), l * abs(tr[1]), vel_w * tv * abs(Zd[2] - a1c * td[1])) <= thb):
+                n_drop = 1
+        else:
+            n_drop = max(lo_n[e] - start, 0)
+        for _ in range(n_drop):
             for a in range(nax):
                 peak_ax[a, start] = max(peak_ax[a, start], pkb[a, 0])
             peak_pad[start] = max(peak_pad[start], pkp[0])
@@ -512,7 +552,8 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             start += 1
             nw -= 1
             moved = True
-        while start + nw - 1 < hi_n[e]:
+        while start + nw - 1 < hi_n[e] or n_grow > 0:
+            n_grow = 0
             j = nw
             g_ = start + j
             st[j] = CONTACT if (not tl or d[g_] > 0.0) else FREE
@@ -736,9 +777,14 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
                 ab = nax - 1 - i
                 for j in range(cut[i], cut[i + 1]):
                     pkb[ab, j] = max(pkb[ab, j], rb[j])
+        scale = 0.0
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[wdof[a]]
+            scale = max(scale, abs(td[jbr[a]]), abs(td[jbr[a] + 1]))
+        widest = max(widest, start + nw - 1 - ebay[0], ebay[nax - 1] - start)
+        sum_front += start + nw - 1 - ebay[0]
+        sum_back += ebay[nax - 1] - start
         for m in range(nh):
             g_ = hist_nodes[m]
             hist[n, m] = rb[g_ - start] if start <= g_ < start + nw else rb0[g_]
@@ -747,5 +793,5 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             peak_ax[a, start + j] = max(peak_ax[a, start + j], pkb[a, j])
         peak_pad[start + j] = max(peak_pad[start + j], pkp[j])
         peak_y[start + j] = max(peak_y[start + j], pky[j])
-    stats = np.array([total_rounds, max_rounds, resting_events, n_gs], np.int64)
+    stats = np.array([total_rounds, max_rounds, resting_events, n_gs, widest, sum_front, sum_back], np.int64)
     return P, zw, peak_ax, peak_pad, peak_y, hist, stats
