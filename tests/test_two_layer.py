@@ -262,12 +262,13 @@ def test_limit_for_a_four_axle_car():
     assert c.sleeper_force_history.min() >= 0.0 and c.axle_peak_sleeper_force.shape == (4, n)
 
 
-def test_window_per_position_meets_the_default_window_bound():
-    """The tensionless default window follows the static reach of the wheel load per position
-    (twolayer.WindowProfile): against the whole track integrated every step, the peak ballast
-    force stays within 1e-4 and the contact force within 3e-4 of the wheel load (the bounds of
-    the default window, railvti.integrator.default_window); the pad force, on the rail's side of
-    the sleeper, within the contact force's bound (measured 2.6e-5, 1.4e-4, 1.3e-4)."""
+def test_adaptive_window_meets_the_default_window_bound():
+    """The tensionless default window's ends follow the rail's response (twolayer.AdaptiveWindow):
+    against the whole track integrated every step, the peak ballast force stays within 1e-4 and
+    the contact force within 3e-4 of the wheel load (the bounds of the default window,
+    railvti.integrator.default_window); the pad force, on the rail's side of the sleeper, within
+    the contact force's bound (measured 1.4e-5, 8.3e-5, 8.2e-5), and the window grows beyond
+    the least (linear) one where the sleepers hang."""
     rng = np.random.default_rng(3)
     n = 120
     h = np.zeros(n)
@@ -277,8 +278,8 @@ def test_window_per_position_meets_the_default_window_bound():
     veh = rv.Vehicle()
     a = rv.simulate_pass(track, veh, 100 / 3.6, lead_in=10.0)
     b = rv.simulate_pass(track, veh, 100 / 3.6, lead_in=10.0, window=None)
-    profile = rv.twolayer.two_layer_window(track)
-    assert profile.sleepers.min() < profile.sleepers.max() == a.info["window"]
+    least = rv.twolayer.two_layer_window(track)
+    assert isinstance(least, rv.twolayer.AdaptiveWindow) and a.info["window"] > least
     assert np.max(np.abs(a.peak_sleeper_force - b.peak_sleeper_force)) < 1e-4 * LOAD
     assert np.max(np.abs(a.peak_pad_force - b.peak_pad_force)) < 3e-4 * LOAD
     assert np.max(np.abs(a.contact_force - b.contact_force)) < 3e-4 * LOAD

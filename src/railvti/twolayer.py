@@ -25,9 +25,9 @@ as for the single layer in :mod:`railvti.window`) is held at ``y = -h`` and the 
 kernels do; every step is solved with the ballast states of the previous one, the states are
 checked against the solution, and the step is re-solved with the changed states until none
 changes (the primal-dual active-set method). A hanging sleeper carries no ballast force until
-the rail pushes it down onto the ballast. With tensionless ballast the default window follows
-the position (:func:`two_layer_window`): as large as the static reach of the wheel load there,
-its ends moving on independently.
+the rail pushes it down onto the ballast. With tensionless ballast the default window's ends
+follow the rail's response at them (:class:`AdaptiveWindow`): where sleepers hang, the rail spans
+them and the load reaches further.
 
 References
 ----------
@@ -50,13 +50,13 @@ from .integrator import (NEWMARK_BETA, NEWMARK_GAMMA, PassResult, _irregularity,
 from .sleeper import G, static_equivalent
 from .supports import solve_static
 from .track import (STATIC_PADDING, Track, assemble_rail_band, element_stiffness, hermite, padded,
-                    padding_nodes, self_weight_load, static_load_response, static_supports,
+                    padding_nodes, self_weight_load, static_supports,
                     unloaded_state)
 from .vehicle import _static_wheel_loads
 from .window import (FREE, CONTACT, RESTING, MAX_ACTIVE_SET, _contact_gauss_seidel, _unit_load_response,
                      _window_load, newmark_constants, shift)
 
-__all__ = ["static_solution", "two_layer_window", "two_layer_pass", "WindowProfile"]
+__all__ = ["static_solution", "two_layer_window", "two_layer_pass", "AdaptiveWindow"]
 
 
 def _sleeper_deflection(kp, kb, ms, h, w, tensionless):
@@ -136,28 +136,28 @@ def static_solution(track: Track, loads=(), positions=()):
     return dict(rail=w, sleeper=y, ballast_force=rb[sec], pad_force=rb[sec] - ms * G)
 
 
-class WindowProfile(int):
-    """The default moving window of a tensionless two-layer track (:func:`two_layer_window`):
-    the largest half-window [sleepers], an ``int``, with ``sleepers`` the half-window that the
-    static wheel load at each sleeper needs (its reach, at least the linear window)."""
-
-    sleepers: np.ndarray
-
-    def __new__(cls, sleepers):
-        obj = super().__new__(cls, int(np.max(sleepers)))
-        obj.sleepers = np.asarray(sleepers, np.int64)
-        return obj
+#: Tolerance of the tensionless default window's ends (:class:`AdaptiveWindow`), a fraction of
+#: the rail's deflection under the wheels: the static reach criterion of tensionless single-layer
+#: supports (:func:`railvti.integrator.default_window`), applied to the pass's own response.
+#: Measured against the whole track (docs/benchmarks.md, section 11; tests/test_two_layer.py):
+#: at 3e-4 at either end the peak forces are off by more than 1e-4 of the wheel load on one
+#: track or the other.
+WINDOW_TOL = 1e-4
 
 
 class AdaptiveWindow(int):
-    """The default moving window of a tensionless two-layer track (:func:`two_layer_window`):
-    the least half-window [sleepers] (an ``int``), and ``tol``: the window's ends follow the
-    rail's response at them (a node joins ahead while the edge node moves by more than ``tol``
-    of the rail under the wheels; a node leaves behind once below it)."""
+    """The default moving window of a tensionless two-layer track (:func:`two_layer_window`).
+
+    An ``int``, the least half-window [sleepers] (the linear one), whose ends follow the rail's
+    response at them: the next node joins ahead while the last node of the window deflects (or
+    rotates, times the sleeper spacing) by more than ``tol`` times the rail's deflection under
+    the wheels, and the first node leaves behind once it and its neighbour are below that. A node
+    joins at its unloaded state and leaves to it, as in the uniform window.
+    """
 
     tol: float
 
-    def __new__(cls, least, tol):
+    def __new__(cls, least, tol=WINDOW_TOL):
         obj = super().__new__(cls, int(least))
         obj.tol = float(tol)
         return obj
@@ -167,11 +167,11 @@ def two_layer_window(track: Track, load: float = 103e3) -> int:
     """Default moving window [sleepers either side] of a two-layer track.
 
     Linear ballast: the single-layer window (:func:`railvti.integrator.default_window`) of the
-    static series stiffness of pad and ballast. Tensionless ballast: per sleeper, at least that,
-    and the *reach* of the static wheel load ``load`` [N] at that sleeper (where the static
-    deflection falls below 1e-4 of the one under the load), as for tensionless single-layer
-    supports; returned as a :class:`WindowProfile` (its value the largest), with which the pass
-    moves a window of the size that the position needs (``_window_bounds``).
+    static series stiffness of pad and ballast. Tensionless ballast: an :class:`AdaptiveWindow`
+    of at least that size, whose ends follow the rail's response during the pass (where sleepers
+    hang, the rail spans them and the load reaches 10-40 sleepers). ``load`` [N], the static
+    wheel load, is not needed: the window's tolerances are relative to the pass's own deflection
+    under the wheels.
 
     References
     ----------
@@ -180,37 +180,18 @@ def two_layer_window(track: Track, load: float = 103e3) -> int:
     ks, hs, _ = static_equivalent(track.two_layer, track.stiffness, track.height)
     linear = _single_layer_window(Track(stiffness=ks, damping=track.damping, spacing=track.spacing,
                                         rail=track.rail))
-    if not track.tensionless:
-        return linear
-    npad = padding_nodes(STATIC_PADDING, track.spacing)
-    k, h, weight = static_supports(track, npad, npad)
-    a0 = unloaded_state(k, h, track.rail, track.spacing, supports="tensionless", node_load=weight)
-    n = track.n_sleepers
-    _, _, reach = static_load_response(k, h, track.rail, track.spacing, np.arange(n) + npad, load, "tensionless",
-                                       a0, reach_tol=1e-4, node_load=weight)
-    return WindowProfile(np.maximum(reach, linear))
+    return AdaptiveWindow(linear) if track.tensionless else linear
 
 
-def _window_bounds(window, n_nodes, edge, nspan):
+def _window_bounds(window, n_nodes, nspan):
     """First and last node of the moving window while the leading axle is in the bay of each
     padded node: ``window`` sleepers either side of the axles' bays (behind the last, ahead of
-    the first), per bay from :attr:`WindowProfile.sleepers` where ``window`` has them (the
-    padding takes its end sleeper's), the whole track for ``None``. Both bounds never decrease
-    along the track (a node that left the window does not come back, a node enters it at its
-    unloaded state), so where the need falls the window keeps the larger one until it is behind."""
+    the first; for an :class:`AdaptiveWindow` the least window), the whole track for ``None``."""
     e = np.arange(n_nodes)
     if window is None:
         return np.zeros(n_nodes, np.int64), np.full(n_nodes, n_nodes - 1, np.int64)
-    need = getattr(window, "sleepers", None)
-    if need is None:
-        front = back = np.full(n_nodes, int(window), np.int64)
-    else:
-        r = np.asarray(need, np.int64)[edge]
-        front = np.maximum(r, np.append(r[1:], r[-1]))  # the bay's two nodes
-        back = np.array([front[max(i - nspan, 0):i + 1].max() for i in e]) if nspan else front
-    hi = np.minimum(np.maximum.accumulate(e + 1 + front), n_nodes - 1)
-    lo = np.maximum(np.minimum.accumulate((e - nspan - back)[::-1])[::-1], 0)
-    return lo.astype(np.int64), hi.astype(np.int64)
+    W = int(window)
+    return np.maximum(e - nspan - W, 0).astype(np.int64), np.minimum(e + 1 + W, n_nodes - 1).astype(np.int64)
 
 
 def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_out, hist_idx):
@@ -265,9 +246,8 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
     # the window: from W nodes behind the last axle's bay to W ahead of the first axle's
     x_nodes0 = -n_before * l
     nspan = int(np.ceil(span / l - 1e-9))
-    lo_n, hi_n = _window_bounds(window, n_nodes, edge, nspan)
-    grow_tol = float(getattr(window, "tol", 0.0))
-    back_tol = float(getattr(window, "back_tol", grow_tol))
+    lo_n, hi_n = _window_bounds(window, n_nodes, nspan)
+    tol_w = window.tol if isinstance(window, AdaptiveWindow) else 0.0
     e0 = int(np.floor((x_start - offsets[0] - x_nodes0) / l + 1e-12))
     start0, nw = int(lo_n[e0]), int(hi_n[e0] - lo_n[e0] + 1)
     # static start: track and vehicle in equilibrium, the window held at the unloaded state
@@ -302,13 +282,13 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
         (kb, cb, kp, cp, ms, d, rb0, a0, y0, tl, kp + a1c * cp, kb + a1c * cb, kb * d, rb0 - ms * G),
         node_blocks(rail, l, a0c, a1c),
         (l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start0, nw,
-         n_nodes if grow_tol > 0.0 else int(np.max(hi_n - lo_n)) + 1, grow_tol, back_tol, float(getattr(window, 'vel_w', 0.0))),
+         n_nodes if tol_w > 0.0 else int(np.max(hi_n - lo_n)) + 1, tol_w),
         (u[0::2].copy(), u[1::2].copy(), v0, state0),
         (offsets, rough, Gc, P0),
         (z0, zc, Az, Av, Aa, zu, wd), hist_nodes)
     sec = slice(n_before, n_before + track.n_sleepers)
     single = nax == 1
-    window = None if window is None else int(window)
+    window = None if window is None else (int(stats[4]) if tol_w > 0.0 else int(window))
     return PassResult(
         time=dt * np.arange(n_steps + 1), position=x_lead, contact_force=P[:, 0].copy() if single else P,
         peak_sleeper_force=peak_ax[:, sec].max(axis=0), static_sleeper_force=rb0[sec].copy(),
@@ -319,7 +299,7 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
         info=dict(window=window, padding=(n_before, n_after), coupling="condensed", dt=dt, speed=speed,
                   n_steps=n_steps, lead_in=lead_in, lead_out=lead_out, newmark=(NEWMARK_BETA, NEWMARK_GAMMA),
                   kernel="two-layer", supports=track.supports, active_set_rounds=int(stats[0]),
-                  max_rounds_per_step=int(stats[1]), resting_events=int(stats[2]), gauss_seidel_steps=int(stats[3]), widest=int(stats[4]), mean_front=stats[5] / n_steps, mean_back=stats[6] / n_steps))
+                  max_rounds_per_step=int(stats[1]), resting_events=int(stats[2]), gauss_seidel_steps=int(stats[3]), window_nodes=float(stats[5]) / n_steps))
 
 
 # ----------------------------------------------------------------------------- kernel
@@ -398,7 +378,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     per axle, peak pad force, peak sleeper deflection, ballast force history, stats)``."""
     kb, cb, kp, cp, ms, d, rb0, a0, y0, tl, Kp, Kb, kbd, pad0 = track
     Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
-    l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start, nw, nv, grow_tol, back_tol, vel_w = geometry
+    l, x_nodes0, dt, speed, x_start, n_steps, lo_n, hi_n, start, nw, nv, tol_w = geometry
     u0d, u0r, v0, state0 = window0
     offset, rough, Gc, P0 = axles
     z0, zc, Az, Av, Aa, zu, wdof = vehicle
@@ -474,9 +454,8 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         td[j] = u0d[j]
         tr[j] = u0r[j]
     scale = np.max(np.abs(u0d[:nw]))
-    widest = 0
-    sum_front = 0
-    sum_back = 0
+    widest = 0  # the largest half-window, and the nodes of the window summed over the steps
+    sum_nodes = 0
 
     z = z0.copy()
     zdv = np.zeros(nbd)
@@ -522,17 +501,14 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         moved = False
         n_drop = 0
         n_grow = 0
-        if grow_tol > 0.0:
-            # the window's ends follow the rail's response at them (AdaptiveWindow): the last
-            # node joins ahead while the edge node moves by more than grow_tol of the rail under
-            # the wheels, the first leaves behind once it and its neighbour are below that
-            thr = grow_tol * scale
-            thb = back_tol * scale
+        if tol_w > 0.0:
+            # the window's ends follow the rail's response at them (AdaptiveWindow), judged on
+            # the last step, one node a step (a sleeper bay takes ~200 steps)
+            thr = tol_w * scale
             if start + nw < n_nodes and max(abs(td[nw - 1]), l * abs(tr[nw - 1])) > thr:
                 n_grow = 1
-            tv = l / speed
-            if (start < lo_n[e] and max(abs(td[0]), l * abs(tr[0]), vel_w * tv * abs(Zd[1] - a1c * td[0])) <= thb
-                    and max(abs(td[1]), l * abs(tr[1]), vel_w * tv * abs(Zd[2] - a1c * td[1])) <= thb):
+            if (start < lo_n[e] and max(abs(td[0]), l * abs(tr[0])) <= thr
+                    and max(abs(td[1]), l * abs(tr[1])) <= thr):
                 n_drop = 1
         else:
             n_drop = max(lo_n[e] - start, 0)
@@ -783,8 +759,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             zw[n, a] = z[wdof[a]]
             scale = max(scale, abs(td[jbr[a]]), abs(td[jbr[a] + 1]))
         widest = max(widest, start + nw - 1 - ebay[0], ebay[nax - 1] - start)
-        sum_front += start + nw - 1 - ebay[0]
-        sum_back += ebay[nax - 1] - start
+        sum_nodes += nw
         for m in range(nh):
             g_ = hist_nodes[m]
             hist[n, m] = rb[g_ - start] if start <= g_ < start + nw else rb0[g_]
@@ -793,5 +768,5 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             peak_ax[a, start + j] = max(peak_ax[a, start + j], pkb[a, j])
         peak_pad[start + j] = max(peak_pad[start + j], pkp[j])
         peak_y[start + j] = max(peak_y[start + j], pky[j])
-    stats = np.array([total_rounds, max_rounds, resting_events, n_gs, widest, sum_front, sum_back], np.int64)
+    stats = np.array([total_rounds, max_rounds, resting_events, n_gs, widest, sum_nodes], np.int64)
     return P, zw, peak_ax, peak_pad, peak_y, hist, stats
