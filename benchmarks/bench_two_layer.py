@@ -13,12 +13,11 @@ Cases, each on the track initialised for its model from the section's day-0 meas
 2. the single layer with tensionless supports on the linearly initialised heights (what the
    tensionless model could run on before two layers: its own initialisation refuses the data);
 3. two layers (railFE's B70 pad and sleeper), linear ballast;
-4. two layers, tensionless ballast, the default window (per position, the static reach of the
-   wheel load there, :class:`railvti.twolayer.WindowProfile`; its computation included, as in
-   every ``simulate_pass``), and uniform windows: the largest reach (the default before the
-   per-position window), 22 and 16 sleepers;
-5. the paper's kernel on its own track with the two-layer track's windows (largest reach and the
-   mean size of the per-position window): the cost of those windows at the paper's cost per node.
+4. two layers, tensionless ballast, the default window (:class:`railvti.twolayer.AdaptiveWindow`:
+   its ends follow the rail's response at them), and uniform windows: the adaptive window's
+   widest half-window, 22 and 16 sleepers;
+5. the paper's kernel on its own track with uniform windows of the adaptive window's widest and
+   mean size: the cost of those windows at the paper's cost per node.
 
 Each two-layer tensionless case and the paper's default also give the truncation error of their
 window against the whole track integrated every step (``window=None``, one untimed pass each):
@@ -40,7 +39,6 @@ import numpy as np
 
 import railvti as rv
 from railvti.sleeper import TwoLayer
-from railvti.twolayer import two_layer_window
 
 SPEED = 100 / 3.6
 DT = 1e-4
@@ -65,17 +63,18 @@ def main():
     a = ap.parse_args()
     veh = rv.Vehicle()
     paper, two_lin, two_ten = tracks()
-    profile = two_layer_window(two_ten)
-    largest, mean_w = int(profile), int(round(np.mean(profile.sleepers)))
+    adaptive = rv.simulate_pass(two_ten, veh, SPEED, DT)  # its widest and mean window
+    widest = adaptive.info["window"]
+    mean_w = int(round((adaptive.info["window_nodes"] - 2) / 2))
     cases = {"paper (single layer, linear)": (paper, "auto"),
              "single layer, tensionless, linear heights": (dataclasses.replace(paper, supports="tensionless"), "auto"),
              "two layers, linear ballast": (two_lin, "auto"),
-             "two layers, tensionless ballast (window per position)": (two_ten, "auto"),
-             f"two layers, tensionless ballast, uniform window {largest} (largest reach)": (two_ten, largest),
+             "two layers, tensionless ballast (adaptive window)": (two_ten, "auto"),
+             f"two layers, tensionless ballast, uniform window {widest} (adaptive's widest)": (two_ten, widest),
              "two layers, tensionless ballast, uniform window 22": (two_ten, 22),
              "two layers, tensionless ballast, uniform window 16": (two_ten, 16),
-             f"paper's kernel, uniform window {largest}": (paper, largest),
-             f"paper's kernel, uniform window {mean_w} (mean per-position size)": (paper, mean_w)}
+             f"paper's kernel, uniform window {widest}": (paper, widest),
+             f"paper's kernel, uniform window {mean_w} (adaptive's mean size)": (paper, mean_w)}
     results = {name: rv.simulate_pass(tr, veh, SPEED, DT, window=w) for name, (tr, w) in cases.items()}  # warm-up
     whole = {id(tr): rv.simulate_pass(tr, veh, SPEED, DT, window=None) for tr in (paper, two_ten)}
     best = dict.fromkeys(cases, np.inf)
@@ -84,9 +83,6 @@ def main():
             t = time.process_time()
             rv.simulate_pass(tr, veh, SPEED, DT, window=w)
             best[name] = min(best[name], time.process_time() - t)
-    t = time.process_time()
-    two_layer_window(two_ten)
-    t_window = time.process_time() - t
     base = best["paper (single layer, linear)"]
     for name, t in best.items():
         r, (tr, w) = results[name], cases[name]
@@ -96,8 +92,8 @@ def main():
             extra = (f", against the whole track: peak forces {np.max(np.abs(r.peak_sleeper_force - ref.peak_sleeper_force)) / 103e3:.1e}, "
                      f"contact force {np.max(np.abs(r.contact_force - ref.contact_force)) / 103e3:.1e} of the wheel load")
         print(f"{name}: {t:.3f} s, {t / base:.2f} x, window {r.info['window']}, {r.info['kernel']} kernel{extra}")
-    print(f"per-position window of the two-layer track: {np.min(profile.sleepers)}..{largest} sleepers, mean "
-          f"{np.mean(profile.sleepers):.1f}; its computation {t_window:.3f} s ({t_window / base:.2f} x)")
+    print(f"adaptive window of the two-layer track: widest half-window {widest} sleepers, mean "
+          f"{adaptive.info['window_nodes']:.1f} nodes (the paper's default: {2 * results['paper (single layer, linear)'].info['window'] + 2})")
 
 
 if __name__ == "__main__":
