@@ -267,7 +267,7 @@ def test_adaptive_window_meets_the_default_window_bound():
     against the whole track integrated every step, the peak ballast force stays within 1e-4 and
     the contact force within 3e-4 of the wheel load (the bounds of the default window,
     railvti.integrator.default_window); the pad force, on the rail's side of the sleeper, within
-    the contact force's bound (measured 1.4e-5, 8.3e-5, 8.2e-5), and the window grows beyond
+    the contact force's bound (measured 1.2e-5, 8.3e-5, 8.6e-6), and the window grows beyond
     the least (linear) one where the sleepers hang."""
     rng = np.random.default_rng(3)
     n = 120
@@ -283,3 +283,21 @@ def test_adaptive_window_meets_the_default_window_bound():
     assert np.max(np.abs(a.peak_sleeper_force - b.peak_sleeper_force)) < 1e-4 * LOAD
     assert np.max(np.abs(a.peak_pad_force - b.peak_pad_force)) < 3e-4 * LOAD
     assert np.max(np.abs(a.contact_force - b.contact_force)) < 3e-4 * LOAD
+
+
+def test_adaptive_window_for_a_car():
+    """The same bounds for a four-axle car, per axle: its rear end keeps at least as many nodes
+    behind the last axle as ahead of the first (without that rule the rear axle's contact force
+    was 6.3e-4 of the wheel load off on this track; measured with it 1.4e-5, 1.0e-4)."""
+    rng = np.random.default_rng(3)
+    n = 160
+    h = np.zeros(n)
+    h[:80] = rng.normal(0, 0.4e-3, 80)
+    track = rv.Track(stiffness=90e6 * np.exp(rng.normal(0, 0.2, n)), damping=47e3, height=h,
+                     supports="tensionless", two_layer=TwoLayer.railfe_b70())
+    car = rv.Car.locomotive()
+    a = rv.simulate_pass(track, car, 100 / 3.6, lead_in=15.0)
+    b = rv.simulate_pass(track, car, 100 / 3.6, lead_in=15.0, window=None)
+    load = np.max(a.axle_loads)
+    assert np.max(np.abs(a.axle_peak_sleeper_force - b.axle_peak_sleeper_force)) < 1e-4 * load
+    assert np.max(np.abs(a.contact_force - b.contact_force)) < 3e-4 * load

@@ -507,8 +507,10 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             thr = tol_w * scale
             if start + nw < n_nodes and max(abs(td[nw - 1]), l * abs(tr[nw - 1])) > thr:
                 n_grow = 1
-            if (start < lo_n[e] and max(abs(td[0]), l * abs(tr[0])) <= thr
-                    and max(abs(td[1]), l * abs(tr[1])) <= thr):
+            # behind, at least as many nodes as ahead: the reach the front end found is where
+            # the last axle is going, and a node that left cannot return
+            if (start < lo_n[e] and ebay[nax - 1] - start > start + nw - 1 - e
+                    and max(abs(td[0]), l * abs(tr[0])) <= thr and max(abs(td[1]), l * abs(tr[1])) <= thr):
                 n_drop = 1
         else:
             n_drop = max(lo_n[e] - start, 0)
