@@ -139,9 +139,9 @@ def static_solution(track: Track, loads=(), positions=()):
 #: Tolerance of the tensionless default window's ends (:class:`AdaptiveWindow`), a fraction of
 #: the rail's deflection under the wheels: the static reach criterion of tensionless single-layer
 #: supports (:func:`railvti.integrator.default_window`), applied to the pass's own response.
-#: Measured against the whole track (docs/benchmarks.md, section 11; tests/test_two_layer.py):
-#: at 3e-4 at either end the peak forces are off by more than 1e-4 of the wheel load on one
-#: track or the other.
+#: Measured against the whole track on the example section (docs/theory.md, "Two-layer
+#: supports"): at 2e-4 the peak forces are 8.9e-5 of the wheel load off (the default window's
+#: bound: 1e-4), at 3e-4 the contact force 4.2e-4 (bound: 3e-4); at 1e-4, 1.5e-5 and 1.6e-4.
 WINDOW_TOL = 1e-4
 
 
@@ -151,8 +151,10 @@ class AdaptiveWindow(int):
     An ``int``, the least half-window [sleepers] (the linear one), whose ends follow the rail's
     response at them: the next node joins ahead while the last node of the window deflects (or
     rotates, times the sleeper spacing) by more than ``tol`` times the rail's deflection under
-    the wheels, and the first node leaves behind once it and its neighbour are below that. A node
-    joins at its unloaded state and leaves to it, as in the uniform window.
+    the wheels, and the first node leaves behind once it and its neighbour are below that, and
+    the window holds more nodes behind the last axle than ahead of the first (the reach found
+    ahead is where the last axle is going; a node that left cannot return). A node joins at its
+    unloaded state and leaves to it, as in the uniform window.
     """
 
     tol: float
@@ -169,7 +171,7 @@ def two_layer_window(track: Track, load: float = 103e3) -> int:
     Linear ballast: the single-layer window (:func:`railvti.integrator.default_window`) of the
     static series stiffness of pad and ballast. Tensionless ballast: an :class:`AdaptiveWindow`
     of at least that size, whose ends follow the rail's response during the pass (where sleepers
-    hang, the rail spans them and the load reaches 10-40 sleepers). ``load`` [N], the static
+    hang, the rail spans them and the load reaches 10-45 sleepers). ``load`` [N], the static
     wheel load, is not needed: the window's tolerances are relative to the pass's own deflection
     under the wheels.
 
@@ -299,7 +301,8 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
         info=dict(window=window, padding=(n_before, n_after), coupling="condensed", dt=dt, speed=speed,
                   n_steps=n_steps, lead_in=lead_in, lead_out=lead_out, newmark=(NEWMARK_BETA, NEWMARK_GAMMA),
                   kernel="two-layer", supports=track.supports, active_set_rounds=int(stats[0]),
-                  max_rounds_per_step=int(stats[1]), resting_events=int(stats[2]), gauss_seidel_steps=int(stats[3]), window_nodes=float(stats[5]) / n_steps))
+                  max_rounds_per_step=int(stats[1]), resting_events=int(stats[2]), gauss_seidel_steps=int(stats[3]),
+                  window_nodes=float(stats[5]) / n_steps))
 
 
 # ----------------------------------------------------------------------------- kernel
@@ -311,8 +314,8 @@ def two_layer_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_o
  _PKP, _PKY) = range(18)
 _ROWS = 18
 #: Loops over the window run over its node count rounded up to this (the nodes beyond it held at
-#: zero): the vectorised loops then need no scalar remainder, which at 20-40 nodes was a third
-#: of their time.
+#: zero): the vectorised loops then need no scalar remainder (without, windows of 4k + 2 nodes
+#: cost more than windows of 4k + 4; docs/benchmarks.md, section 11).
 _LANES = 4
 
 
