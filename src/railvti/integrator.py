@@ -53,7 +53,7 @@ from .track import (Rail, Track, assemble_rail_band, element_mass, element_stiff
                     winkler_parameters)
 from .vehicle import Train, Vehicle, _static_wheel_loads
 from .window import (CAR_LANES, _newmark_update, general_kernel, newmark_constants, shift,
-                     single_window_kernel)
+                     single_window_kernel, train_kernel)
 
 NEWMARK_BETA = 0.25
 NEWMARK_GAMMA = 0.5
@@ -843,7 +843,10 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     # to rounding); one wheel on linear supports is the paper's model, on its own kernel
     single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
                      and nbd <= CAR_LANES)
-    kernel = single_window_kernel if single_window else general_kernel
+    # several windows or vehicle blocks on linear supports (a train): window.train_kernel, the
+    # general kernel's step without its support states, to rounding
+    kernel = (single_window_kernel if single_window else general_kernel if track.tensionless
+              else train_kernel)
     # The kernel's outputs as views of one buffer, so that malloc serves the next pass from the
     # memory this one frees: separate arrays of 3-12 MB were mapped afresh for each pass of a
     # car and faulted in page by page (4 % of its cost). The buffer comes from numba's
@@ -874,7 +877,7 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
         axle_peak_sleeper_force=axle_peak, axle_offsets=offsets, axle_loads=P0,
         info=dict(window=window, padding=(n_before, n_after), coupling="condensed", dt=dt, speed=speed,
                   n_steps=n_steps, iterations=int(stats[3]), lead_in=lead_in, lead_out=lead_out,
-                  newmark=(b_, gm), kernel="single-window" if single_window else "general",
+                  newmark=(b_, gm), kernel=kernel.__name__.removesuffix("_kernel").replace("_", "-"),
                   supports=track.supports, windows=nwin,
                   active_set_rounds=int(stats[0]), max_rounds_per_step=int(stats[1]),
                   resting_events=int(stats[2]), gauss_seidel_steps=int(stats[4])))
