@@ -370,9 +370,9 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
     The paper's model (the 1/8-car :class:`~railvti.Vehicle` on linear supports) runs on the
     kernel of this module; tensionless supports (``Track(supports="tensionless")``) and vehicles
     with several wheels run on the general kernel of :mod:`railvti.window`, which for the
-    paper's model agrees with this one to rounding (a single car on linear supports on that
-    module's single-window kernel, the general kernel's results to rounding; ``info["kernel"]``
-    says which ran).
+    paper's model agrees with this one to rounding (on linear supports: a single car on that
+    module's single-window kernel, a train on its train kernel, both the general kernel's
+    results to rounding; ``info["kernel"]`` says which ran).
 
     Parameters
     ----------

@@ -57,7 +57,10 @@ A single car on linear supports (one window, one vehicle block) runs on
 :func:`single_window_kernel`: the same step, written for that case without the general kernel's
 window, block and support-state bookkeeping, and with the rail's Newmark update kept in the
 effective load's predictor parts alone. It agrees with the general kernel to rounding (1e-11
-of the forces over a pass) and costs about two thirds of its step.
+of the forces over a pass) and costs about two thirds of its step. A train on linear
+supports (several windows or vehicle blocks) runs on :func:`train_kernel`: the general
+kernel's step without the support states, with the rail's update of the single-window kernel;
+its forces agree with the general kernel's to rounding (2e-11 of the load over a 1 km pass).
 
 References
 ----------
@@ -1013,10 +1016,11 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     As in :func:`single_window_kernel`, the saving is in how the step is written: no support
     states and no active-set loop; the rail's Newmark update carried in the predictor parts
     ``Y, Z`` of the next effective load alone (three arrays fewer to update and to shift); the
-    support forces formed in that update; each axle's peaks kept in window coordinates and
-    written to the track's nodes when a node leaves the window (the per-axle track arrays of a
-    train are too large for the cache); and the wheels' compliances, which depend on their
-    positions only, formed before the windows' solves, so that both run side by side.
+    support forces formed in that update; the vehicle's new state formed DOF-wise over
+    contiguous arrays (where the general kernel gathers each wheel's response DOF by DOF); and
+    the wheels' compliances, which depend on their positions only, formed before the windows'
+    solves. The peaks go to the track's nodes as in the general kernel, so that an axle's work
+    stays independent of the window's length.
     """
     k, c, s, d, a0 = track
     Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
@@ -1085,7 +1089,6 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     for a in range(nax):
         for g in range(n_nodes):
             peak_ax[a, g] = s[g]
-    pwa = np.zeros((nax, vmax))  # each axle's peaks over its window's nodes
     cut = np.zeros(nax + 1, np.int64)
     dirty = np.zeros(nax, np.int64)
 
@@ -1106,7 +1109,7 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
         twisted_factor(a00[w, :n], a_rail[1], a_rail[2], B, sinv[w], qrf[w])
         for a in range(wax0[w], wax1[w]):
             for j in range(n):
-                pwa[a, j] = Rw[w, j]
+                peak_ax[a, start[w] + j] = max(peak_ax[a, start[w] + j], Rw[w, j])
 
     z = z0.copy()
     zdv = np.zeros((nblk, nbd))
@@ -1168,9 +1171,6 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
                 nw = wn[w]
                 old_start = start[w]
                 while start[w] < target:
-                    g = start[w]
-                    for b in range(wax0[w], wax1[w]):
-                        peak_ax[b, g] = max(peak_ax[b, g], pwa[b, 0])
                     for arr in (Yd, Yr, Zd, Zr):
                         shift(arr[w], nw)
                     for j in range(nw - 1):
@@ -1179,9 +1179,6 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
                         sw[w, j] = sw[w, j + 1]
                         es[w, j] = es[w, j + 1]
                         a00[w, j] = a00[w, j + 1]
-                    for b in range(wax0[w], wax1[w]):
-                        for j in range(nw - 1):
-                            pwa[b, j] = pwa[b, j + 1]
                     start[w] += 1
                     g = start[w] + nw - 1
                     j = nw - 1
@@ -1189,8 +1186,6 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
                     cw[w, j] = c[g]
                     sw[w, j] = s[g]
                     a00[w, j], _, es[w, j] = _support_terms(CONTACT, k[g], c[g], s[g], d[g], a1c, a_rail[0])
-                    for b in range(wax0[w], wax1[w]):
-                        pwa[b, j] = peak_ax[b, g]
                 twisted_factor(a00[w, :nw], a_rail[1], a_rail[2], B, sinv[w], qrf[w])
                 for b in range(wax0[w], wax1[w]):
                     if rg0[b] < start[w] or rg0[b] == old_start or rg0[b] + rn[b] == old_start + nw:
@@ -1350,6 +1345,7 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
                 Yrw[i] = (cyu * t - Yrw[i]) - a2c * zo
             a_first, a_last = wax0[w], wax1[w]
             na = a_last - a_first
+            g0w = start[w]
             cut[0] = 0
             for i in range(1, na):
                 ab = a_first + na - i
@@ -1359,7 +1355,7 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
             for i in range(na):
                 ab = a_first + na - 1 - i
                 for j in range(cut[i], cut[i + 1]):
-                    pwa[ab, j] = max(pwa[ab, j], Rww[j])
+                    peak_ax[ab, g0w + j] = max(peak_ax[ab, g0w + j], Rww[j])
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[blk[a], wdof[a]]
@@ -1372,11 +1368,6 @@ def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
                 if start[w] <= g < start[w] + wn[w]:
                     hist[n, m] = Rw[w, g - start[w]]
 
-    for w in range(nwin):
-        for a in range(wax0[w], wax1[w]):
-            for j in range(wn[w]):
-                g = start[w] + j
-                peak_ax[a, g] = max(peak_ax[a, g], pwa[a, j])
     stats = np.array([0, 0, 0, n_sweeps, n_gs], np.int64)
     return P, zw, peak_ax, hist, stats, position, time
 
