@@ -1,8 +1,6 @@
 """The general pass kernel (railvti.window): tensionless supports and several wheels.
 
-* for the paper's model (one wheel, linear supports) it agrees with the paper's kernel, and so
-  does the linear-support kernel of trains (train_kernel);
-* a train on linear supports: train_kernel against the general kernel, to rounding;
+* for the paper's model (one wheel, linear supports) it agrees with the paper's kernel;
 * tensionless passes agree with the blind reference (tests/reference/vti_reference_ext.py, a
   whole-track sparse FE model with its own active-set solution of every step) on the same padded
   track to 1e-8 of the wheel load: both solve the same discrete equations exactly, so only the
@@ -22,9 +20,7 @@ import numpy as np
 import pytest
 
 import railvti as rv
-import railvti.integrator as integrator
 from railvti.integrator import _general_pass, default_window
-from railvti.window import general_kernel
 
 try:
     from reference.vti_reference_ext import FlexibilityModel, reference_pass_tensionless
@@ -56,18 +52,13 @@ def _reference(track, speed, n_before, n_after, lead_in, lead_out, supports):
         lead_out=lead_out, supports=supports, n_before=n_before, n_after=n_after)
 
 
-@pytest.mark.parametrize("kernel", ["train", "general"])
 @pytest.mark.parametrize("window", ["auto", None])
-def test_window_kernels_equal_the_papers_kernel_on_its_model(window, kernel, monkeypatch):
-    """The 1/8 car on linear supports through the window module: its linear kernel
-    (train_kernel, what _general_pass runs there) and the general kernel."""
-    if kernel == "general":
-        monkeypatch.setattr(integrator, "train_kernel", general_kernel)
+def test_general_kernel_equals_the_papers_kernel_on_its_model(window):
     track = _track(80, 40e6, 1, h_std=1e-3, supports="linear")
     a = rv.simulate_pass(track, VEH, V100, 1e-4, window=window)
     w = default_window(track) if window == "auto" else None
     b = _general_pass(track, VEH, V100, 1e-4, None, w, 30.0, 6.0, None)
-    assert a.info["kernel"] == "paper" and b.info["kernel"] == kernel
+    assert a.info["kernel"] == "paper" and b.info["kernel"] == "general"
     # the kernels add the same terms in other orders (and fuse other multiply-adds): rounding at
     # 1e-16, amplified by the dynamics over 20 000 steps to at most ~5e-9 (seen here)
     np.testing.assert_allclose(b.contact_force, a.contact_force, rtol=0, atol=1e-8 * P0)
@@ -158,31 +149,3 @@ def test_cross_iteration_is_for_the_papers_model():
     track = rv.Track(stiffness=np.full(20, 50e6), supports="tensionless")
     with pytest.raises(ValueError, match="cross"):
         rv.simulate_pass(track, VEH, V100, 1e-4, coupling="cross")
-
-
-@pytest.mark.parametrize("train", [
-    rv.Train([rv.Car.locomotive()] + [rv.Car.freight_wagon()] * 3),  # one long window
-    rv.Train([rv.Car.locomotive()] + [rv.Car.coach()] * 2),  # a window per coupling
-])
-def test_train_kernel_repeats_the_general_kernel(train, monkeypatch):
-    """Trains on linear supports run on window.train_kernel: the general kernel's step without
-    support states, the rail's update in the predictor parts. The two add the same terms in
-    other orders: the forces of a pass agree to rounding (1e-9 of the wheel load; seen 2-3e-11
-    on 1 km)."""
-    rng = np.random.default_rng(4)
-    track = rv.Track(stiffness=rng.uniform(40e6, 90e6, 120), height=rng.normal(0, 1e-3, 120))
-
-    def rail(x):  # a short-wave rail irregularity [m]
-        return 0.1e-3 * np.sin(2 * np.pi * x / 0.35) + 0.3e-3 * np.sin(2 * np.pi * x / 2.3)
-
-    kw = dict(roughness=rail, train_reduction="off", history_sleepers=[10, 60])
-    new = rv.simulate_pass(track, train, 90 / 3.6, **kw)
-    monkeypatch.setattr(integrator, "train_kernel", general_kernel)
-    old = rv.simulate_pass(track, train, 90 / 3.6, **kw)
-    assert new.info["kernel"] == "train" and old.info["kernel"] == "general"
-    assert new.info["windows"] == old.info["windows"] > 0
-    load = float(np.max(train.static_wheel_loads))
-    assert np.max(np.abs(new.contact_force - old.contact_force)) < 1e-9 * load
-    assert np.max(np.abs(new.axle_peak_sleeper_force - old.axle_peak_sleeper_force)) < 1e-9 * load
-    assert np.max(np.abs(new.sleeper_force_history - old.sleeper_force_history)) < 1e-9 * load
-    assert np.max(np.abs(new.wheel_displacement - old.wheel_displacement)) < 1e-9 * 1e-3

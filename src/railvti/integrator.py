@@ -53,7 +53,7 @@ from .track import (Rail, Track, assemble_rail_band, element_mass, element_stiff
                     winkler_parameters)
 from .vehicle import Train, Vehicle, _static_wheel_loads
 from .window import (CAR_LANES, _newmark_update, general_kernel, newmark_constants, shift,
-                     single_window_kernel, train_kernel)
+                     single_window_kernel)
 
 NEWMARK_BETA = 0.25
 NEWMARK_GAMMA = 0.5
@@ -370,9 +370,9 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
     The paper's model (the 1/8-car :class:`~railvti.Vehicle` on linear supports) runs on the
     kernel of this module; tensionless supports (``Track(supports="tensionless")``) and vehicles
     with several wheels run on the general kernel of :mod:`railvti.window`, which for the
-    paper's model agrees with this one to rounding (on linear supports: a single car on that
-    module's single-window kernel, a train on its train kernel, both the general kernel's
-    results to rounding; ``info["kernel"]`` says which ran).
+    paper's model agrees with this one to rounding (a single car on linear supports on that
+    module's single-window kernel, the general kernel's results to rounding; ``info["kernel"]``
+    says which ran).
 
     Parameters
     ----------
@@ -843,10 +843,7 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
     # to rounding); one wheel on linear supports is the paper's model, on its own kernel
     single_window = (not track.tensionless and n_ax > 1 and nwin == 1 and nblk == 1
                      and nbd <= CAR_LANES)
-    # several windows or vehicle blocks on linear supports (a train): window.train_kernel, the
-    # general kernel's step without its support states, to rounding
-    kernel = (single_window_kernel if single_window else general_kernel if track.tensionless
-              else train_kernel)
+    kernel = single_window_kernel if single_window else general_kernel
     # The kernel's outputs as views of one buffer, so that malloc serves the next pass from the
     # memory this one frees: separate arrays of 3-12 MB were mapped afresh for each pass of a
     # car and faulted in page by page (4 % of its cost). The buffer comes from numba's

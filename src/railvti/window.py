@@ -57,10 +57,7 @@ A single car on linear supports (one window, one vehicle block) runs on
 :func:`single_window_kernel`: the same step, written for that case without the general kernel's
 window, block and support-state bookkeeping, and with the rail's Newmark update kept in the
 effective load's predictor parts alone. It agrees with the general kernel to rounding (1e-11
-of the forces over a pass) and costs about two thirds of its step. A train on linear
-supports (several windows or vehicle blocks) runs on :func:`train_kernel`: the general
-kernel's step without the support states, with the rail's update of the single-window kernel;
-its forces agree with the general kernel's to rounding (2e-11 of the load over a 1 km pass).
+of the forces over a pass) and costs about two thirds of its step.
 
 References
 ----------
@@ -458,8 +455,9 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     B = Bc.reshape(2, 2)
     inv_l = 1.0 / l
     gamma = 0.5
-    nm = newmark_constants(dt)
-    a0c, a1c, a2c, a3c, a4c, a5c = nm
+    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
+    c2z = 2.0 * a1c
+    cyu = 4.0 * a0c + 2.0 * p * a1c
 
     nwin = wn.shape[0]
     nax = offset.shape[0]
@@ -479,13 +477,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
         fscale = max(fscale, P0[a])
     ftol = 1e-9 * fscale
 
-    # node-wise window state with one always-zero node either side (index j + 1 is node j)
-    ud = np.zeros((nwin, vmax + 2))
-    ur = np.zeros((nwin, vmax + 2))
-    vd = np.zeros((nwin, vmax + 2))
-    vr = np.zeros((nwin, vmax + 2))
-    ad = np.zeros((nwin, vmax + 2))
-    ar = np.zeros((nwin, vmax + 2))
+    # node-wise window state with one always-zero node either side (index j + 1 is node j):
+    # the predictor parts Y, Z of the effective load only (see the rail's update below)
     Yd = np.zeros((nwin, vmax + 2))
     Yr = np.zeros((nwin, vmax + 2))
     Zd = np.zeros((nwin, vmax + 2))
@@ -553,8 +546,6 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
             cw[w, j] = c[g]
             sw[w, j] = s[g]
             dw[w, j] = d[g]
-            ud[w, j + 1] = u0d[w, j]
-            ur[w, j + 1] = u0r[w, j]
             if tensionless:
                 st[w, j] = CONTACT if d[g] + u0d[w, j] > 0.0 else FREE
             else:
@@ -562,15 +553,15 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
             a00[w, j], cs[w, j], es[w, j] = _support_terms(st[w, j], kw[w, j], cw[w, j], sw[w, j],
                                                            dw[w, j], a1c, a_rail[0])
             if tensionless:
-                Rw[w, j] = kw[w, j] * max(0.0, dw[w, j] + ud[w, j + 1]) if st[w, j] == CONTACT else 0.0
+                Rw[w, j] = kw[w, j] * max(0.0, dw[w, j] + u0d[w, j]) if st[w, j] == CONTACT else 0.0
             else:
-                Rw[w, j] = sw[w, j] + kw[w, j] * ud[w, j + 1]
+                Rw[w, j] = sw[w, j] + kw[w, j] * u0d[w, j]
+            # at rest: y1 = a0 u, y2 = a1 u
+            Zd[w, j + 1] = a1c * u0d[w, j]
+            Zr[w, j + 1] = a1c * u0r[w, j]
+            Yd[w, j + 1] = a0c * u0d[w, j] + p * Zd[w, j + 1]
+            Yr[w, j + 1] = a0c * u0r[w, j] + p * Zr[w, j + 1]
         twisted_factor(a00[w, :n], a_rail[1], a_rail[2], B, sinv[w], qrf[w])
-        for i in range(1, n + 1):
-            Zd[w, i] = a1c * ud[w, i]
-            Zr[w, i] = a1c * ur[w, i]
-            Yd[w, i] = a0c * ud[w, i] + p * Zd[w, i]
-            Yr[w, i] = a0c * ur[w, i] + p * Zr[w, i]
         for a in range(wax0[w], wax1[w]):
             for j in range(n):
                 peak_ax[a, start[w] + j] = max(peak_ax[a, start[w] + j], Rw[w, j])
@@ -579,6 +570,14 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     zdv = np.zeros((nblk, nbd))
     zdd = np.zeros((nblk, nbd))
     zfree = np.zeros((nblk, nbd))
+    # flat views of the vehicle state, and each block's unit responses row by row of its axles
+    nz = nblk * nbd
+    zf, zdvf, zddf, zfl = z.reshape(nz), zdv.reshape(nz), zdd.reshape(nz), zfree.reshape(nz)
+    zub = np.zeros((nblk, bax.shape[1], nbd))
+    for b in range(nblk):
+        for r in range(nbax[b]):
+            for i in range(nbd):
+                zub[b, r, i] = zu[b, i, loc[bax[b, r]]]
     P, zw, hist, position, time = out
     nh = hist_nodes.shape[0]
     Pn = P0.copy()
@@ -634,7 +633,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 nw = wn[w]
                 old_start = start[w]
                 while start[w] < target:
-                    for arr in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
+                    for arr in (Yd, Yr, Zd, Zr):
                         shift(arr[w], nw)
                     for j in range(nw - 1):
                         kw[w, j] = kw[w, j + 1]
@@ -950,18 +949,33 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                                    "settle; reduce dt")
         max_rounds = max(max_rounds, rounds)
 
-        # --- Newmark update, support forces, peaks
+        # --- Newmark update, support forces, peaks. The update in the predictor parts alone:
+        # with the average-acceleration constants (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0)
+        # Newmark's v' = a1 u' - y2 and a' = a0 u' - y1, so y2' = 2 a1 u' - y2 and
+        # y1' = 4 a0 u' - a2 y2 - y1, and with Y = y1 + p y2, Z = y2: Y' = (4 a0 + 2 p a1) u'
+        # - Y - a2 Z (docs/theory.md, "Time integration"). Displacements, velocities and
+        # accelerations need not be stored: three arrays fewer to update and to shift. The
+        # linear supports' forces are formed here (the tensionless ones in the check above).
         for w in range(nwin):
             nv = wv[w]
-            _newmark_update(td[w], ud[w], vd[w], ad[w], Yd[w], Zd[w], nv, nm, p, dt)
-            _newmark_update(tr[w], ur[w], vr[w], ar[w], Yr[w], Zr[w], nv, nm, p, dt)
-            Rww = Rw[w]
+            tdw, trw, Ydw, Zdw, Yrw, Zrw = td[w], tr[w], Yd[w], Zd[w], Yr[w], Zr[w]
+            Rww, sww, kww, cww = Rw[w], sw[w], kw[w], cw[w]
+            for j in range(nv):
+                i = j + 1
+                t = tdw[j]
+                zo = Zdw[i]
+                Zdw[i] = c2z * t - zo
+                Ydw[i] = (cyu * t - Ydw[i]) - a2c * zo
+                if not tensionless:
+                    Rww[j] = sww[j] + (kww[j] * t + cww[j] * (a1c * t - zo))
+            for j in range(nv):
+                i = j + 1
+                t = trw[j]
+                zo = Zrw[i]
+                Zrw[i] = c2z * t - zo
+                Yrw[i] = (cyu * t - Yrw[i]) - a2c * zo
             a_first, a_last = wax0[w], wax1[w]
             g0w = start[w]
-            if not tensionless:
-                sww, kww, cww, udw, vdw = sw[w], kw[w], cw[w], ud[w], vd[w]
-                for j in range(nv):
-                    Rww[j] = sww[j] + (kww[j] * udw[j + 1] + cww[j] * vdw[j + 1])
             if a_last - a_first == 1:
                 for j in range(wn[w]):
                     peak_ax[a_first, g0w + j] = max(peak_ax[a_first, g0w + j], Rww[j])
@@ -980,16 +994,20 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 for j in range(cut[i], cut[i + 1]):
                     peak_ax[ab, g0w + j] = max(peak_ax[ab, g0w + j], Rww[j])
 
+        # the vehicle's new state: the wheels' unit responses added DOF-wise over contiguous
+        # rows (gathered DOF by DOF through the axle tables, this was scalar code and 8 % of a
+        # train's step), then one Newmark update over the DOFs of all blocks
         for b in range(nblk):
-            for i in range(nbd):
-                znew = zfree[b, i]
-                for r in range(nbax[b]):
-                    m2 = bax[b, r]
-                    znew += Pn[m2] * zu[b, i, loc[m2]]
-                an = a0c * (znew - z[b, i]) - a2c * zdv[b, i] - a3c * zdd[b, i]
-                zdv[b, i] = zdv[b, i] + dt * ((1.0 - gamma) * zdd[b, i] + gamma * an)
-                zdd[b, i] = an
-                z[b, i] = znew
+            for r in range(nbax[b]):
+                pr = Pn[bax[b, r]]
+                for i in range(nbd):
+                    zfree[b, i] += pr * zub[b, r, i]
+        for i in range(nz):
+            znew = zfl[i]
+            an = a0c * (znew - zf[i]) - a2c * zdvf[i] - a3c * zddf[i]
+            zdvf[i] = zdvf[i] + dt * ((1.0 - gamma) * zddf[i] + gamma * an)
+            zddf[i] = an
+            zf[i] = znew
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[blk[a], wdof[a]]
@@ -1007,369 +1025,6 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
 
 
 
-@nb.njit(cache=True, nogil=True, fastmath=FAST)
-def train_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
-    """:func:`general_kernel` for a train on linear supports: any number of windows (long ones
-    included, the axles' unit responses held on their reach) and vehicle blocks. Same arguments,
-    the same step and the same results to rounding.
-
-    As in :func:`single_window_kernel`, the saving is in how the step is written: no support
-    states and no active-set loop; the rail's Newmark update carried in the predictor parts
-    ``Y, Z`` of the next effective load alone (three arrays fewer to update and to shift); the
-    support forces formed in that update; the vehicle's new state formed DOF-wise over
-    contiguous arrays (where the general kernel gathers each wheel's response DOF by DOF); and
-    the wheels' compliances, which depend on their positions only, formed before the windows'
-    solves. The peaks go to the track's nodes as in the general kernel, so that an axle's work
-    stays independent of the window's length.
-    """
-    k, c, s, d, a0 = track
-    Mg, Mc, Kg, Kc, a_rail, Bc, p, q = rail
-    l, x_nodes0, dt, speed, x_start, n_steps, W = geometry
-    start_in, wn, wspan, wax0, wax1, u0d, u0r = windows
-    offset, rough, Gc, P0 = axles
-    z0, zc, Az, Av, Aa, zu, blk, wdof, loc, bax, nbax = vehicle
-    tensionless, hist_nodes, reach = options
-    if tensionless:
-        raise ValueError("train_kernel: linear supports only")
-    B = Bc.reshape(2, 2)
-    inv_l = 1.0 / l
-    gamma = 0.5
-    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
-    c2z = 2.0 * a1c
-    cyu = 4.0 * a0c + 2.0 * p * a1c
-
-    nwin = wn.shape[0]
-    nax = offset.shape[0]
-    nblk = z0.shape[0]
-    nbd = z0.shape[1]
-    nmax = 0
-    for w in range(nwin):
-        nmax = max(nmax, wn[w])
-    vmax = (nmax + 7) // 8 * 8
-    wv = np.empty(nwin, np.int64)
-    for w in range(nwin):
-        wv[w] = (wn[w] + 7) // 8 * 8
-    start = start_in.copy()
-    n_nodes = k.shape[0]
-
-    # node-wise predictor parts with one always-zero node either side (index j + 1 is node j)
-    Yd = np.zeros((nwin, vmax + 2))
-    Yr = np.zeros((nwin, vmax + 2))
-    Zd = np.zeros((nwin, vmax + 2))
-    Zr = np.zeros((nwin, vmax + 2))
-    kw = np.zeros((nwin, vmax))
-    cw = np.zeros((nwin, vmax))
-    sw = np.zeros((nwin, vmax))
-    es = np.zeros((nwin, vmax))
-    Rw = np.zeros((nwin, vmax))
-    rd = np.zeros((nwin, vmax))
-    rr = np.zeros((nwin, vmax))
-    fd = np.zeros((nwin, vmax))
-    fr = np.zeros((nwin, vmax))
-    td = np.zeros((nwin, vmax))
-    tr = np.zeros((nwin, vmax))
-    tmpd = np.zeros(vmax)
-    tmpr = np.zeros(vmax)
-    a00 = np.zeros((nwin, nmax))
-    sinv = np.zeros((nwin, 3, nmax))
-    qrf = np.zeros((nwin, 4, nmax))
-    ebay = np.zeros(nax, np.int64)
-    sax = np.zeros(nax)
-    gbay = np.full(nax, -1, np.int64)
-    jbr = np.zeros(nax, np.int64)
-    rlen = min(vmax, 2 * reach + 2)
-    rg0 = np.zeros(nax, np.int64)
-    rn = np.zeros(nax, np.int64)
-    Nf = np.zeros((nax, 4))
-    gd = np.zeros((nax, 4, rlen))
-    gr = np.zeros((nax, 4, rlen))
-    sloc = np.zeros((3, rlen))
-    qloc = np.zeros((4, rlen))
-    peak_ax = np.empty((nax, n_nodes))
-    for a in range(nax):
-        for g in range(n_nodes):
-            peak_ax[a, g] = s[g]
-    cut = np.zeros(nax + 1, np.int64)
-    dirty = np.zeros(nax, np.int64)
-
-    for w in range(nwin):
-        n = wn[w]
-        for j in range(n):
-            g = start[w] + j
-            kw[w, j] = k[g]
-            cw[w, j] = c[g]
-            sw[w, j] = s[g]
-            a00[w, j], _, es[w, j] = _support_terms(CONTACT, k[g], c[g], s[g], d[g], a1c, a_rail[0])
-            Rw[w, j] = s[g] + k[g] * u0d[w, j]
-            # at rest: y1 = a0 u, y2 = a1 u
-            Zd[w, j + 1] = a1c * u0d[w, j]
-            Zr[w, j + 1] = a1c * u0r[w, j]
-            Yd[w, j + 1] = a0c * u0d[w, j] + p * Zd[w, j + 1]
-            Yr[w, j + 1] = a0c * u0r[w, j] + p * Zr[w, j + 1]
-        twisted_factor(a00[w, :n], a_rail[1], a_rail[2], B, sinv[w], qrf[w])
-        for a in range(wax0[w], wax1[w]):
-            for j in range(n):
-                peak_ax[a, start[w] + j] = max(peak_ax[a, start[w] + j], Rw[w, j])
-
-    z = z0.copy()
-    zdv = np.zeros((nblk, nbd))
-    zdd = np.zeros((nblk, nbd))
-    zfree = np.zeros((nblk, nbd))
-    # flat views of the vehicle state, and each block's unit responses row by row of its axles
-    nz = nblk * nbd
-    zf, zdvf, zddf, zfl = z.reshape(nz), zdv.reshape(nz), zdd.reshape(nz), zfree.reshape(nz)
-    zub = np.zeros((nblk, bax.shape[1], nbd))
-    for b in range(nblk):
-        for r in range(nbax[b]):
-            for i in range(nbd):
-                zub[b, r, i] = zu[b, i, loc[bax[b, r]]]
-    P, zw, hist, position, time = out
-    nh = hist_nodes.shape[0]
-    Pn = P0.copy()
-    tn = np.empty(nax)
-    tp1 = np.empty(nax)
-    tp2 = np.empty(nax)
-    tj = np.empty(nax)
-    Pj = np.empty(nax)
-    dfn = np.empty(nax)
-    caa = np.empty(nax)
-    for a in range(nax):
-        P[0, a] = P0[a]
-        zw[0, a] = z[blk[a], wdof[a]]
-        tn[a] = np.sqrt(Gc[a] * P0[a] ** (2.0 / 3.0) / Gc[a])
-        tp1[a] = tn[a]
-        tp2[a] = tn[a]
-    position[0] = x_start
-    time[0] = 0.0
-    dfree = np.zeros(nax)
-    wa = np.zeros(nax)
-    tguess = np.zeros(nax)
-    n_sweeps = 0
-    n_gs = 0
-    for m in range(nh):
-        hist[0, m] = s[hist_nodes[m]]
-        for w in range(nwin):
-            if start[w] <= hist_nodes[m] < start[w] + wn[w]:
-                hist[0, m] = Rw[w, hist_nodes[m] - start[w]]
-
-    awin, nbc, nbi, cv, mirror = _coupling_lists(wax0, wax1, offset, blk, wdof, loc, zu, (reach + 3) * l)
-    nbw = nbi.shape[1]
-    Cn = np.zeros((nax, nbw))
-    Hc = np.zeros((nax, nbw, 4, 4))
-    Hon = np.zeros((nax, nbw), np.bool_)
-    stale = True
-
-    rough_step = 1 if rough.shape[0] > 1 else 0
-    for n in range(1, n_steps + 1):
-        x = x_start + speed * dt * n
-        nr = n * rough_step
-        # --- windows follow their leading axle; a node that leaves one hands its peaks on
-        for w in range(nwin):
-            e = int((x - offset[wax0[w]] - x_nodes0) * inv_l + 1e-12)
-            target = e - W - wspan[w]
-            if start[w] < target:
-                nw = wn[w]
-                old_start = start[w]
-                while start[w] < target:
-                    for arr in (Yd, Yr, Zd, Zr):
-                        shift(arr[w], nw)
-                    for j in range(nw - 1):
-                        kw[w, j] = kw[w, j + 1]
-                        cw[w, j] = cw[w, j + 1]
-                        sw[w, j] = sw[w, j + 1]
-                        es[w, j] = es[w, j + 1]
-                        a00[w, j] = a00[w, j + 1]
-                    start[w] += 1
-                    g = start[w] + nw - 1
-                    j = nw - 1
-                    kw[w, j] = k[g]
-                    cw[w, j] = c[g]
-                    sw[w, j] = s[g]
-                    a00[w, j], _, es[w, j] = _support_terms(CONTACT, k[g], c[g], s[g], d[g], a1c, a_rail[0])
-                twisted_factor(a00[w, :nw], a_rail[1], a_rail[2], B, sinv[w], qrf[w])
-                for b in range(wax0[w], wax1[w]):
-                    if rg0[b] < start[w] or rg0[b] == old_start or rg0[b] + rn[b] == old_start + nw:
-                        gbay[b] = -1
-        # --- axles: bay, shape functions, unit responses of the bay
-        for a in range(nax):
-            sa = (x - offset[a] - x_nodes0) * inv_l
-            sax[a] = sa
-            e = int(sa + 1e-12)
-            xi = sa - e
-            xi2 = xi * xi
-            xi3 = xi2 * xi
-            Nf[a, 0] = 1.0 - 3.0 * xi2 + 2.0 * xi3
-            Nf[a, 1] = l * (xi - 2.0 * xi2 + xi3)
-            Nf[a, 2] = 3.0 * xi2 - 2.0 * xi3
-            Nf[a, 3] = l * (-xi2 + xi3)
-            ebay[a] = e
-        for w in range(nwin):
-            for a in range(wax0[w], wax1[w]):
-                jbr[a] = ebay[a] - start[w]
-                if ebay[a] != gbay[a]:
-                    _axle_responses(a, w, start, wn, a00, a_rail, B, sinv, qrf, jbr, reach, rg0, rn,
-                                    gd, gr, sloc, qloc, tmpd, tmpr)
-                    gbay[a] = ebay[a]
-                    dirty[a] = 1
-                    stale = True
-        if stale:
-            _pair_rows(gd, gr, jbr, rg0, rn, start, awin, nbc, nbi, l, Hc, Hon, dirty)
-            stale = False
-        # --- the wheels' compliances (positions only), unloaded rail, Newton's starts
-        for a in range(nax):
-            N0, N1, N2, N3 = Nf[a, 0], Nf[a, 1], Nf[a, 2], Nf[a, 3]
-            ie = 2 * ebay[a]
-            wa[a] = (N0 * a0[ie] + N1 * a0[ie + 1]) + (N2 * a0[ie + 2] + N3 * a0[ie + 3])
-            if tp2[a] > 0.0:
-                tguess[a] = 3.0 * (tn[a] - tp1[a]) + tp2[a]
-            else:
-                tguess[a] = tn[a]
-            tp2[a] = tp1[a]
-            tp1[a] = tn[a]
-            for i in range(nbc[a]):
-                m2 = nbi[a, i]
-                if m2 < a:
-                    continue
-                rs = 0.0
-                if Hon[a, i]:
-                    v0 = (N0 * Hc[a, i, 0, 0] + N1 * Hc[a, i, 1, 0]) + (N2 * Hc[a, i, 2, 0] + N3 * Hc[a, i, 3, 0])
-                    v1 = (N0 * Hc[a, i, 0, 1] + N1 * Hc[a, i, 1, 1]) + (N2 * Hc[a, i, 2, 1] + N3 * Hc[a, i, 3, 1])
-                    v2 = (N0 * Hc[a, i, 0, 2] + N1 * Hc[a, i, 1, 2]) + (N2 * Hc[a, i, 2, 2] + N3 * Hc[a, i, 3, 2])
-                    v3 = (N0 * Hc[a, i, 0, 3] + N1 * Hc[a, i, 1, 3]) + (N2 * Hc[a, i, 2, 3] + N3 * Hc[a, i, 3, 3])
-                    rs = (Nf[m2, 0] * v0 + Nf[m2, 1] * v1) + (Nf[m2, 2] * v2 + Nf[m2, 3] * v3)
-                Cn[a, i] = cv[a, i] + rs
-                Cn[m2, mirror[a, i]] = cv[m2, mirror[a, i]] + rs
-        # --- the vehicle's free response (column by column: the matrices are stored transposed)
-        for b in range(nblk):
-            for i in range(nbd):
-                zfree[b, i] = zc[b, i]
-            for m2 in range(nbd):
-                cz, cvel, cacc = z[b, m2], zdv[b, m2], zdd[b, m2]
-                for i in range(nbd):
-                    zfree[b, i] += (cz * Az[b, m2, i] + cvel * Av[b, m2, i]) + cacc * Aa[b, m2, i]
-        # --- effective loads and free responses of the windows
-        for w in range(nwin):
-            _window_load(Mg, Mc, Kg, Kc, q, Yd[w], Yr[w], Zd[w], Zr[w], cw[w], es[w], rd[w], rr[w], wv[w])
-            twisted_solve(sinv[w], qrf[w], rd[w], rr[w], fd[w], fr[w], wn[w])
-        # --- contact forces (as general_kernel: Jacobi sweeps, Gauss-Seidel if they do not settle)
-        dscale = 0.0
-        for a in range(nax):
-            w = awin[a]
-            jb = jbr[a]
-            wr = wa[a] + ((Nf[a, 0] * fd[w, jb] + Nf[a, 1] * fr[w, jb])
-                          + (Nf[a, 2] * fd[w, jb + 1] + Nf[a, 3] * fr[w, jb + 1]))
-            dfree[a] = zfree[blk[a], wdof[a]] - wr + rough[nr, a]
-            t = tguess[a]
-            Pn[a] = t * t * t if t > 0.0 else 0.0
-            tn[a] = t
-            dscale = max(dscale, abs(dfree[a]))
-        if nax == 1:
-            Pn[0], tn[0] = solve_condensed(dfree[0], Cn[0, 0], Gc[0], tguess[0])
-            n_sweeps += 1
-        else:
-            done = False
-            for sweep in range(1, JACOBI_SWEEPS + 1):
-                for a in range(nax):
-                    df = dfree[a]
-                    for i in range(nbc[a]):
-                        m2 = nbi[a, i]
-                        if m2 == a:
-                            caa[a] = Cn[a, i]
-                        else:
-                            df -= Cn[a, i] * Pn[m2]
-                    dfn[a] = df
-                for a in range(nax):
-                    Pj[a], tj[a] = solve_condensed(dfn[a], caa[a], Gc[a], tn[a])
-                done = True
-                for a in range(nax):
-                    r = 0.0
-                    for i in range(nbc[a]):
-                        m2 = nbi[a, i]
-                        if m2 != a:
-                            r += Cn[a, i] * (Pj[m2] - Pn[m2])
-                    if abs(r) > 1e-11 * dscale:
-                        done = False
-                for a in range(nax):
-                    Pn[a] = Pj[a]
-                    tn[a] = tj[a]
-                n_sweeps += 1
-                if done:
-                    break
-            if not done:
-                for a in range(nax):
-                    tguess[a] = tn[a]
-                n_sweeps += _contact_gauss_seidel(dfree, Cn, nbc, nbi, Gc, tguess, Pn, tn)
-                n_gs += 1
-        # --- the vehicle's new state: the wheels' unit responses added DOF-wise (the same sums
-        # as general_kernel's), then one Newmark update over the DOFs of all blocks, both
-        # loops over contiguous DOFs
-        for b in range(nblk):
-            for r in range(nbax[b]):
-                pr = Pn[bax[b, r]]
-                for i in range(nbd):
-                    zfree[b, i] += pr * zub[b, r, i]
-        for i in range(nz):
-            znew = zfl[i]
-            an = a0c * (znew - zf[i]) - a2c * zdvf[i] - a3c * zddf[i]
-            zdvf[i] = zdvf[i] + dt * ((1.0 - gamma) * zddf[i] + gamma * an)
-            zddf[i] = an
-            zf[i] = znew
-        # --- the rail of every window: free response plus the wheels' unit responses over
-        # their reach, Newmark update in the predictor parts (single_window_kernel), peaks
-        for w in range(nwin):
-            nv = wv[w]
-            tdw, trw, fdw, frw = td[w], tr[w], fd[w], fr[w]
-            for j in range(nv):
-                tdw[j] = fdw[j]
-                trw[j] = frw[j]
-            for a in range(wax0[w], wax1[w]):
-                c0, c1, c2, c3 = Pn[a] * Nf[a, 0], Pn[a] * Nf[a, 1], Pn[a] * Nf[a, 2], Pn[a] * Nf[a, 3]
-                o = rg0[a] - start[w]
-                for i in range(rn[a]):
-                    j = nb.uint64(o + i)  # unsigned: see general_kernel
-                    tdw[j] += (c0 * gd[a, 0, i] + c1 * gd[a, 1, i]) + (c2 * gd[a, 2, i] + c3 * gd[a, 3, i])
-                    trw[j] += (c0 * gr[a, 0, i] + c1 * gr[a, 1, i]) + (c2 * gr[a, 2, i] + c3 * gr[a, 3, i])
-            Ydw, Zdw, Yrw, Zrw, Rww, sww, kww, cww = Yd[w], Zd[w], Yr[w], Zr[w], Rw[w], sw[w], kw[w], cw[w]
-            for j in range(nv):
-                i = j + 1
-                t = tdw[j]
-                zo = Zdw[i]
-                Zdw[i] = c2z * t - zo
-                Ydw[i] = (cyu * t - Ydw[i]) - a2c * zo
-                Rww[j] = sww[j] + (kww[j] * t + cww[j] * (a1c * t - zo))
-            for j in range(nv):
-                i = j + 1
-                t = trw[j]
-                zo = Zrw[i]
-                Zrw[i] = c2z * t - zo
-                Yrw[i] = (cyu * t - Yrw[i]) - a2c * zo
-            a_first, a_last = wax0[w], wax1[w]
-            na = a_last - a_first
-            g0w = start[w]
-            cut[0] = 0
-            for i in range(1, na):
-                ab = a_first + na - i
-                mid = 0.5 * (sax[ab] + sax[ab - 1]) - start[w]
-                cut[i] = min(max(int(np.floor(mid)) + 1, 0), wn[w])
-            cut[na] = wn[w]
-            for i in range(na):
-                ab = a_first + na - 1 - i
-                for j in range(cut[i], cut[i + 1]):
-                    peak_ax[ab, g0w + j] = max(peak_ax[ab, g0w + j], Rww[j])
-        for a in range(nax):
-            P[n, a] = Pn[a]
-            zw[n, a] = z[blk[a], wdof[a]]
-        position[n] = x
-        time[n] = dt * n
-        for m in range(nh):
-            g = hist_nodes[m]
-            hist[n, m] = s[g]
-            for w in range(nwin):
-                if start[w] <= g < start[w] + wn[w]:
-                    hist[n, m] = Rw[w, g - start[w]]
-
-    stats = np.array([0, 0, 0, n_sweeps, n_gs], np.int64)
-    return P, zw, peak_ax, hist, stats, position, time
 
 
 #: vehicle DOFs of the single-window kernel's vector lanes (the four-axle car has 10)
@@ -1702,12 +1357,8 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             for j in range(nv):
                 td[j] = td[j] + c0 * gd[a, 0, j] + c1 * gd[a, 1, j] + c2 * gd[a, 2, j] + c3 * gd[a, 3, j]
                 tr[j] = tr[j] + c0 * gr[a, 0, j] + c1 * gr[a, 1, j] + c2 * gr[a, 2, j] + c3 * gr[a, 3, j]
-        # The update in the predictor parts alone: with the average-acceleration constants
-        # (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0) Newmark's v' = a1 u' - y2 and a' = a0 u' - y1, so
-        # y2' = 2 a1 u' - y2 and y1' = 4 a0 u' - a2 y2 - y1, and with Y = y1 + p y2, Z = y2:
-        # Y' = (4 a0 + 2 p a1) u' - Y - a2 Z. The displacements, velocities and accelerations
-        # need not be stored (general_kernel's _newmark_update keeps them): one loop per DOF
-        # family instead of two, each writing fewer arrays, 9 % of the step.
+        # The update in the predictor parts alone, as in general_kernel (see its comment): one
+        # loop per DOF family instead of _newmark_update's two, 9 % of the step.
         for j in range(nv):
             i = j + 1
             t = td[j]
