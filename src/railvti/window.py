@@ -120,6 +120,46 @@ def _newmark_update(t, u, v, a, Y, Z, n, nm, p, dt):
         Z[i] = y2
 
 
+@nb.njit(cache=True, nogil=True, fastmath=FAST, inline="always")
+def _predictor_update(t, Y, Z, n, nm, p, forces, R, s, k, c):
+    """Newmark update of one DOF family of a window carried in the predictor parts of the next
+    effective load alone (docs/theory.md, "Time integration: Newmark"): with the
+    average-acceleration constants (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0) Newmark's
+    ``v' = a1 u' - y2`` and ``a' = a0 u' - y1``, so ``y2' = 2 a1 u' - y2`` and
+    ``y1' = 4 a0 u' - a2 y2 - y1``, and with ``Y = y1 + p y2``, ``Z = y2``:
+    ``Y' = (4 a0 + 2 p a1) u' - Y - a2 Z``. ``t``: the new displacements (``u'``, index ``j``
+    for node ``j``; ``Y, Z`` with the always-zero node first); ``nm`` from
+    :func:`newmark_constants`. With ``forces`` (the deflections on linear supports) the
+    supports' forces ``R = s + k u' + c v'`` are formed in the same loop. Displacements,
+    velocities and accelerations need not be stored: one loop writing two or three arrays
+    instead of :func:`_newmark_update`'s two loops writing five."""
+    a0c, a1c, a2c = nm[0], nm[1], nm[2]
+    c2z = 2.0 * a1c
+    cyu = 4.0 * a0c + 2.0 * p * a1c
+    for j in range(n):
+        i = j + 1
+        u = t[j]
+        zo = Z[i]
+        Z[i] = c2z * u - zo
+        Y[i] = (cyu * u - Y[i]) - a2c * zo
+        if forces:
+            R[j] = s[j] + (k[j] * u + c[j] * (a1c * u - zo))
+
+
+@nb.njit(cache=True, nogil=True, fastmath=FAST, inline="always")
+def _vehicle_update(z, zdv, zdd, zn, n, nm, dt):
+    """Newmark update (gamma = 1/2) of ``n`` vehicle DOFs to the new displacements ``zn``:
+    velocities ``zdv`` and accelerations ``zdd`` in place, ``z`` becomes ``zn``."""
+    a0c, a2c, a3c = nm[0], nm[2], nm[3]
+    gamma = 0.5
+    for i in range(n):
+        znew = zn[i]
+        an = a0c * (znew - z[i]) - a2c * zdv[i] - a3c * zdd[i]
+        zdv[i] = zdv[i] + dt * ((1.0 - gamma) * zdd[i] + gamma * an)
+        zdd[i] = an
+        z[i] = znew
+
+
 @nb.njit(cache=True, nogil=True)
 def shift(x, n):
     """Move a node-wise window array on by one node (index 1 .. n are the window's nodes)."""
@@ -454,10 +494,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     tensionless, hist_nodes, reach = options
     B = Bc.reshape(2, 2)
     inv_l = 1.0 / l
-    gamma = 0.5
-    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
-    c2z = 2.0 * a1c
-    cyu = 4.0 * a0c + 2.0 * p * a1c
+    nm = newmark_constants(dt)
+    a0c, a1c, a2c, a3c, a4c, a5c = nm
 
     nwin = wn.shape[0]
     nax = offset.shape[0]
@@ -949,31 +987,14 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                                    "settle; reduce dt")
         max_rounds = max(max_rounds, rounds)
 
-        # --- Newmark update, support forces, peaks. The update in the predictor parts alone:
-        # with the average-acceleration constants (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0)
-        # Newmark's v' = a1 u' - y2 and a' = a0 u' - y1, so y2' = 2 a1 u' - y2 and
-        # y1' = 4 a0 u' - a2 y2 - y1, and with Y = y1 + p y2, Z = y2: Y' = (4 a0 + 2 p a1) u'
-        # - Y - a2 Z (docs/theory.md, "Time integration"). Displacements, velocities and
-        # accelerations need not be stored: three arrays fewer to update and to shift. The
-        # linear supports' forces are formed here (the tensionless ones in the check above).
+        # --- Newmark update in the predictor parts alone (three arrays fewer to update and to
+        # shift than _newmark_update's), support forces, peaks: the linear supports' forces
+        # are formed in the update, the tensionless ones in the check above
         for w in range(nwin):
             nv = wv[w]
-            tdw, trw, Ydw, Zdw, Yrw, Zrw = td[w], tr[w], Yd[w], Zd[w], Yr[w], Zr[w]
-            Rww, sww, kww, cww = Rw[w], sw[w], kw[w], cw[w]
-            for j in range(nv):
-                i = j + 1
-                t = tdw[j]
-                zo = Zdw[i]
-                Zdw[i] = c2z * t - zo
-                Ydw[i] = (cyu * t - Ydw[i]) - a2c * zo
-                if not tensionless:
-                    Rww[j] = sww[j] + (kww[j] * t + cww[j] * (a1c * t - zo))
-            for j in range(nv):
-                i = j + 1
-                t = trw[j]
-                zo = Zrw[i]
-                Zrw[i] = c2z * t - zo
-                Yrw[i] = (cyu * t - Yrw[i]) - a2c * zo
+            Rww = Rw[w]
+            _predictor_update(td[w], Yd[w], Zd[w], nv, nm, p, not tensionless, Rww, sw[w], kw[w], cw[w])
+            _predictor_update(tr[w], Yr[w], Zr[w], nv, nm, p, False, Rww, sw[w], kw[w], cw[w])
             a_first, a_last = wax0[w], wax1[w]
             g0w = start[w]
             if a_last - a_first == 1:
@@ -1002,12 +1023,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 pr = Pn[bax[b, r]]
                 for i in range(nbd):
                     zfree[b, i] += pr * zub[b, r, i]
-        for i in range(nz):
-            znew = zfl[i]
-            an = a0c * (znew - zf[i]) - a2c * zdvf[i] - a3c * zddf[i]
-            zdvf[i] = zdvf[i] + dt * ((1.0 - gamma) * zddf[i] + gamma * an)
-            zddf[i] = an
-            zf[i] = znew
+        _vehicle_update(zf, zdvf, zddf, zfl, nz, nm, dt)
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[blk[a], wdof[a]]
@@ -1063,8 +1079,8 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
                          "CAR_LANES DOFs and linear supports only")
     B = Bc.reshape(2, 2)
     inv_l = 1.0 / l
-    gamma = 0.5
-    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
+    nm = newmark_constants(dt)
+    a0c, a1c, a2c, a3c, a4c, a5c = nm
     nax = offset.shape[0]
     nbd = z0.shape[1]
     nw = wn[0]
@@ -1182,8 +1198,6 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             nbi[a, m2] = m2
             cv[a, m2] = -zu[0, wdof[a], loc[m2]]
     Cn = np.zeros((nax, nax))
-    c2z = 2.0 * a1c
-    cyu = 4.0 * a0c + 2.0 * p * a1c
     Hc = np.zeros((nax, nax, 4, 4))
     Hon = np.zeros((nax, nax), np.bool_)
     stale = True
@@ -1339,12 +1353,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             pr = Pn[bax[0, r]]
             for i in range(L):
                 zn[i] += pr * zup[r, i]
-        for i in range(L):
-            znew = zn[i]
-            an = a0c * (znew - z[i]) - a2c * zdv[i] - a3c * zdd[i]
-            zdv[i] = zdv[i] + dt * ((1.0 - gamma) * zdd[i] + gamma * an)
-            zdd[i] = an
-            z[i] = znew
+        _vehicle_update(z, zdv, zdd, zn, L, nm, dt)
         # --- the rail: free response plus the wheels' unit responses, Newmark update, peaks
         # summed as one chain of multiply-adds per node (general_kernel sums each wheel's four
         # terms as a tree first): one operation fewer per term, on the step's critical path
@@ -1357,21 +1366,10 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             for j in range(nv):
                 td[j] = td[j] + c0 * gd[a, 0, j] + c1 * gd[a, 1, j] + c2 * gd[a, 2, j] + c3 * gd[a, 3, j]
                 tr[j] = tr[j] + c0 * gr[a, 0, j] + c1 * gr[a, 1, j] + c2 * gr[a, 2, j] + c3 * gr[a, 3, j]
-        # The update in the predictor parts alone, as in general_kernel (see its comment): one
-        # loop per DOF family instead of _newmark_update's two, 9 % of the step.
-        for j in range(nv):
-            i = j + 1
-            t = td[j]
-            zo = Zd[i]
-            Zd[i] = c2z * t - zo
-            Yd[i] = (cyu * t - Yd[i]) - a2c * zo
-            Rw[j] = sw[j] + (kw[j] * t + cw[j] * (a1c * t - zo))
-        for j in range(nv):
-            i = j + 1
-            t = tr[j]
-            zo = Zr[i]
-            Zr[i] = c2z * t - zo
-            Yr[i] = (cyu * t - Yr[i]) - a2c * zo
+        # the update in the predictor parts alone: one loop per DOF family instead of
+        # _newmark_update's two, 9 % of the step
+        _predictor_update(td, Yd, Zd, nv, nm, p, True, Rw, sw, kw, cw)
+        _predictor_update(tr, Yr, Zr, nv, nm, p, False, Rw, sw, kw, cw)
         cut[0] = 0
         for i in range(1, nax):
             ab = nax - i
