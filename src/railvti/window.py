@@ -32,7 +32,8 @@ One step, solved exactly (all within a window's factorisation, see :mod:`railvti
    converges for such problems. Because the coupling within one time step is weak (the rail's
    and the wheels' inertia dominate a step's compliance), Jacobi sweeps converge too and are
    tried first: the wheels' scalar solves are then independent, and started from the
-   extrapolated forces one sweep is the rule. Couplings below the rounding of a wheel's own
+   extrapolated forces two sweeps are the rule (the second confirms the first; 2.0 per step
+   measured for trains). Couplings below the rounding of a wheel's own
    compliance (between bogies) are not formed (:func:`_pair_blocks`);
 4. tensionless supports: the support law makes each step nonlinear in the rail too. Every
    support node is in one of three states -- *free* (no force), *in contact* (``k delta + c
@@ -819,7 +820,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 # each wheel's net free indentation is summed without another solve; the sweeps
                 # end once it is below 1e-11 of the largest free indentation (the forces then
                 # change by less than about 1.5e-11 of themselves). Within a step the wheels
-                # hardly couple (see _pair_blocks), so one sweep is the rule. Jacobi is not
+                # hardly couple (see _pair_blocks), so two sweeps are the rule (the first
+                # from the extrapolated forces, the second confirms it). Jacobi is not
                 # guaranteed to converge for strong coupling; Gauss-Seidel is, and finishes
                 # what JACOBI_SWEEPS sweeps did not. Written out here rather than called: a
                 # call that passes arrays costs their atomic reference counts every step.
