@@ -874,7 +874,7 @@ def _general_pass(track, vehicle, speed, dt, roughness, window, lead_in, lead_ou
         axle_peak_sleeper_force=axle_peak, axle_offsets=offsets, axle_loads=P0,
         info=dict(window=window, padding=(n_before, n_after), coupling="condensed", dt=dt, speed=speed,
                   n_steps=n_steps, iterations=int(stats[3]), lead_in=lead_in, lead_out=lead_out,
-                  newmark=(b_, gm), kernel="single-window" if single_window else "general",
+                  newmark=(b_, gm), kernel=kernel.__name__.removesuffix("_kernel").replace("_", "-"),
                   supports=track.supports, windows=nwin,
                   active_set_rounds=int(stats[0]), max_rounds_per_step=int(stats[1]),
                   resting_events=int(stats[2]), gauss_seidel_steps=int(stats[4])))

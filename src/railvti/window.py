@@ -32,7 +32,8 @@ One step, solved exactly (all within a window's factorisation, see :mod:`railvti
    converges for such problems. Because the coupling within one time step is weak (the rail's
    and the wheels' inertia dominate a step's compliance), Jacobi sweeps converge too and are
    tried first: the wheels' scalar solves are then independent, and started from the
-   extrapolated forces one sweep is the rule. Couplings below the rounding of a wheel's own
+   extrapolated forces two sweeps are the rule (the second confirms the first; 2.0 per step
+   measured for trains). Couplings below the rounding of a wheel's own
    compliance (between bogies) are not formed (:func:`_pair_blocks`);
 4. tensionless supports: the support law makes each step nonlinear in the rail too. Every
    support node is in one of three states -- *free* (no force), *in contact* (``k delta + c
@@ -118,6 +119,46 @@ def _newmark_update(t, u, v, a, Y, Z, n, nm, p, dt):
         y2 = a1c * u[i] + a4c * v[i] + a5c * a[i]
         Y[i] = (a0c * u[i] + a2c * v[i]) + (a3c * a[i] + p * y2)
         Z[i] = y2
+
+
+@nb.njit(cache=True, nogil=True, fastmath=FAST, inline="always")
+def _predictor_update(t, Y, Z, n, nm, p, forces, R, s, k, c):
+    """Newmark update of one DOF family of a window carried in the predictor parts of the next
+    effective load alone (docs/theory.md, "Time integration: Newmark"): with the
+    average-acceleration constants (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0) Newmark's
+    ``v' = a1 u' - y2`` and ``a' = a0 u' - y1``, so ``y2' = 2 a1 u' - y2`` and
+    ``y1' = 4 a0 u' - a2 y2 - y1``, and with ``Y = y1 + p y2``, ``Z = y2``:
+    ``Y' = (4 a0 + 2 p a1) u' - Y - a2 Z``. ``t``: the new displacements (``u'``, index ``j``
+    for node ``j``; ``Y, Z`` with the always-zero node first); ``nm`` from
+    :func:`newmark_constants`. With ``forces`` (the deflections on linear supports) the
+    supports' forces ``R = s + k u' + c v'`` are formed in the same loop. Displacements,
+    velocities and accelerations need not be stored: one loop writing two or three arrays
+    instead of :func:`_newmark_update`'s two loops writing five."""
+    a0c, a1c, a2c = nm[0], nm[1], nm[2]
+    c2z = 2.0 * a1c
+    cyu = 4.0 * a0c + 2.0 * p * a1c
+    for j in range(n):
+        i = j + 1
+        u = t[j]
+        zo = Z[i]
+        Z[i] = c2z * u - zo
+        Y[i] = (cyu * u - Y[i]) - a2c * zo
+        if forces:
+            R[j] = s[j] + (k[j] * u + c[j] * (a1c * u - zo))
+
+
+@nb.njit(cache=True, nogil=True, fastmath=FAST, inline="always")
+def _vehicle_update(z, zdv, zdd, zn, n, nm, dt):
+    """Newmark update (gamma = 1/2) of ``n`` vehicle DOFs to the new displacements ``zn``:
+    velocities ``zdv`` and accelerations ``zdd`` in place, ``z`` becomes ``zn``."""
+    a0c, a2c, a3c = nm[0], nm[2], nm[3]
+    gamma = 0.5
+    for i in range(n):
+        znew = zn[i]
+        an = a0c * (znew - z[i]) - a2c * zdv[i] - a3c * zdd[i]
+        zdv[i] = zdv[i] + dt * ((1.0 - gamma) * zdd[i] + gamma * an)
+        zdd[i] = an
+        z[i] = znew
 
 
 @nb.njit(cache=True, nogil=True)
@@ -373,6 +414,50 @@ def _solve_small(A, b, m):
         b[i] = s / A[i, i]
 
 
+@nb.njit(cache=True, nogil=True)
+def _coupling_lists(wax0, wax1, offset, blk, wdof, loc, zu, near):
+    """Each wheel's coupled wheels: those of its vehicle block (through the suspension) and of
+    its window (through the rail) within ``near`` [m], itself included.
+
+    Wheels of one window couple through the rail only where one's bay is in the other's reach
+    (``near`` = reach + 3 bays); the lists stay short however long the window, and so do the
+    arrays (a train's nax x nax blocks would not stay in the cache). Returns ``(awin, nbc, nbi,
+    cv, mirror)``: per wheel its window, the number and indices of its coupled wheels, the
+    vehicle's part of their compliance, and ``mirror[a, i]``, wheel a's place in the list of its
+    i-th coupled wheel (the lists are symmetric), so that each pair's compliance is formed once
+    (C is symmetric)."""
+    nax = offset.shape[0]
+    awin = np.zeros(nax, np.int64)
+    for w in range(wax0.shape[0]):
+        for a in range(wax0[w], wax1[w]):
+            awin[a] = w
+    nbc = np.zeros(nax, np.int64)
+    for a in range(nax):
+        for m2 in range(nax):
+            if blk[m2] == blk[a] or (awin[m2] == awin[a] and abs(offset[m2] - offset[a]) <= near):
+                nbc[a] += 1
+    nbw = 1
+    for a in range(nax):
+        nbw = max(nbw, nbc[a])
+    nbi = np.zeros((nax, nbw), np.int64)
+    cv = np.zeros((nax, nbw))
+    nbc[:] = 0
+    for a in range(nax):
+        for m2 in range(nax):
+            if blk[m2] == blk[a] or (awin[m2] == awin[a] and abs(offset[m2] - offset[a]) <= near):
+                nbi[a, nbc[a]] = m2
+                cv[a, nbc[a]] = -zu[blk[a], wdof[a], loc[m2]] if blk[m2] == blk[a] else 0.0
+                nbc[a] += 1
+    mirror = np.zeros((nax, nbw), np.int64)
+    for a in range(nax):
+        for i in range(nbc[a]):
+            m2 = nbi[a, i]
+            for i2 in range(nbc[m2]):
+                if nbi[m2, i2] == a:
+                    mirror[a, i] = i2
+    return awin, nbc, nbi, cv, mirror
+
+
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
 def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     """Run one pass (see the module notes). Arguments are grouped:
@@ -410,7 +495,6 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     tensionless, hist_nodes, reach = options
     B = Bc.reshape(2, 2)
     inv_l = 1.0 / l
-    gamma = 0.5
     nm = newmark_constants(dt)
     a0c, a1c, a2c, a3c, a4c, a5c = nm
 
@@ -432,13 +516,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
         fscale = max(fscale, P0[a])
     ftol = 1e-9 * fscale
 
-    # node-wise window state with one always-zero node either side (index j + 1 is node j)
-    ud = np.zeros((nwin, vmax + 2))
-    ur = np.zeros((nwin, vmax + 2))
-    vd = np.zeros((nwin, vmax + 2))
-    vr = np.zeros((nwin, vmax + 2))
-    ad = np.zeros((nwin, vmax + 2))
-    ar = np.zeros((nwin, vmax + 2))
+    # node-wise window state with one always-zero node either side (index j + 1 is node j):
+    # the predictor parts Y, Z of the effective load only (see the rail's update below)
     Yd = np.zeros((nwin, vmax + 2))
     Yr = np.zeros((nwin, vmax + 2))
     Zd = np.zeros((nwin, vmax + 2))
@@ -506,8 +585,6 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
             cw[w, j] = c[g]
             sw[w, j] = s[g]
             dw[w, j] = d[g]
-            ud[w, j + 1] = u0d[w, j]
-            ur[w, j + 1] = u0r[w, j]
             if tensionless:
                 st[w, j] = CONTACT if d[g] + u0d[w, j] > 0.0 else FREE
             else:
@@ -515,15 +592,15 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
             a00[w, j], cs[w, j], es[w, j] = _support_terms(st[w, j], kw[w, j], cw[w, j], sw[w, j],
                                                            dw[w, j], a1c, a_rail[0])
             if tensionless:
-                Rw[w, j] = kw[w, j] * max(0.0, dw[w, j] + ud[w, j + 1]) if st[w, j] == CONTACT else 0.0
+                Rw[w, j] = kw[w, j] * max(0.0, dw[w, j] + u0d[w, j]) if st[w, j] == CONTACT else 0.0
             else:
-                Rw[w, j] = sw[w, j] + kw[w, j] * ud[w, j + 1]
+                Rw[w, j] = sw[w, j] + kw[w, j] * u0d[w, j]
+            # at rest: y1 = a0 u, y2 = a1 u
+            Zd[w, j + 1] = a1c * u0d[w, j]
+            Zr[w, j + 1] = a1c * u0r[w, j]
+            Yd[w, j + 1] = a0c * u0d[w, j] + p * Zd[w, j + 1]
+            Yr[w, j + 1] = a0c * u0r[w, j] + p * Zr[w, j + 1]
         twisted_factor(a00[w, :n], a_rail[1], a_rail[2], B, sinv[w], qrf[w])
-        for i in range(1, n + 1):
-            Zd[w, i] = a1c * ud[w, i]
-            Zr[w, i] = a1c * ur[w, i]
-            Yd[w, i] = a0c * ud[w, i] + p * Zd[w, i]
-            Yr[w, i] = a0c * ur[w, i] + p * Zr[w, i]
         for a in range(wax0[w], wax1[w]):
             for j in range(n):
                 peak_ax[a, start[w] + j] = max(peak_ax[a, start[w] + j], Rw[w, j])
@@ -532,6 +609,14 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
     zdv = np.zeros((nblk, nbd))
     zdd = np.zeros((nblk, nbd))
     zfree = np.zeros((nblk, nbd))
+    # flat views of the vehicle state, and each block's unit responses row by row of its axles
+    nz = nblk * nbd
+    zf, zdvf, zddf, zfl = z.reshape(nz), zdv.reshape(nz), zdd.reshape(nz), zfree.reshape(nz)
+    zub = np.zeros((nblk, bax.shape[1], nbd))
+    for b in range(nblk):
+        for r in range(nbax[b]):
+            for i in range(nbd):
+                zub[b, r, i] = zu[b, i, loc[bax[b, r]]]
     P, zw, hist, position, time = out
     nh = hist_nodes.shape[0]
     Pn = P0.copy()
@@ -565,43 +650,9 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
             if start[w] <= hist_nodes[m] < start[w] + wn[w]:
                 hist[0, m] = Rw[w, hist_nodes[m] - start[w]]
 
-    # Each wheel's coupled wheels: those of its vehicle block (through the suspension) and of its
-    # window (through the rail), itself included; cv is the vehicle's part of the compliance.
-    awin = np.zeros(nax, np.int64)
-    for w in range(nwin):
-        for a in range(wax0[w], wax1[w]):
-            awin[a] = w
-    # wheels of one window couple through the rail only where one's bay is in the other's
-    # reach (reach + 1 bays); the lists stay short however long the window, and so do the
-    # arrays (a train's nax x nax blocks would not stay in the cache)
-    near = (reach + 3) * l
-    nbc = np.zeros(nax, np.int64)
-    for a in range(nax):
-        for m2 in range(nax):
-            if blk[m2] == blk[a] or (awin[m2] == awin[a] and abs(offset[m2] - offset[a]) <= near):
-                nbc[a] += 1
-    nbw = 1
-    for a in range(nax):
-        nbw = max(nbw, nbc[a])
-    nbi = np.zeros((nax, nbw), np.int64)
-    cv = np.zeros((nax, nbw))
-    nbc[:] = 0
-    for a in range(nax):
-        for m2 in range(nax):
-            if blk[m2] == blk[a] or (awin[m2] == awin[a] and abs(offset[m2] - offset[a]) <= near):
-                nbi[a, nbc[a]] = m2
-                cv[a, nbc[a]] = -zu[blk[a], wdof[a], loc[m2]] if blk[m2] == blk[a] else 0.0
-                nbc[a] += 1
+    awin, nbc, nbi, cv, mirror = _coupling_lists(wax0, wax1, offset, blk, wdof, loc, zu, (reach + 3) * l)
+    nbw = nbi.shape[1]
     Cn = np.zeros((nax, nbw))
-    # mirror[a, i]: wheel a's place in the list of its i-th coupled wheel (the lists are
-    # symmetric), so that each pair's compliance is formed once (C is symmetric)
-    mirror = np.zeros((nax, nbw), np.int64)
-    for a in range(nax):
-        for i in range(nbc[a]):
-            m2 = nbi[a, i]
-            for i2 in range(nbc[m2]):
-                if nbi[m2, i2] == a:
-                    mirror[a, i] = i2
     # Hc[a, i, :, mm]: the rail at wheel a's bay DOFs under a unit load on DOF mm of the bay of
     # its i-th coupled wheel; refreshed when a bay or a factorisation changes, not every step
     Hc = np.zeros((nax, nbw, 4, 4))
@@ -621,7 +672,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 nw = wn[w]
                 old_start = start[w]
                 while start[w] < target:
-                    for arr in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
+                    for arr in (Yd, Yr, Zd, Zr):
                         shift(arr[w], nw)
                     for j in range(nw - 1):
                         kw[w, j] = kw[w, j + 1]
@@ -769,7 +820,8 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 # each wheel's net free indentation is summed without another solve; the sweeps
                 # end once it is below 1e-11 of the largest free indentation (the forces then
                 # change by less than about 1.5e-11 of themselves). Within a step the wheels
-                # hardly couple (see _pair_blocks), so one sweep is the rule. Jacobi is not
+                # hardly couple (see _pair_blocks), so two sweeps are the rule (the first
+                # from the extrapolated forces, the second confirms it). Jacobi is not
                 # guaranteed to converge for strong coupling; Gauss-Seidel is, and finishes
                 # what JACOBI_SWEEPS sweeps did not. Written out here rather than called: a
                 # call that passes arrays costs their atomic reference counts every step.
@@ -937,18 +989,16 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                                    "settle; reduce dt")
         max_rounds = max(max_rounds, rounds)
 
-        # --- Newmark update, support forces, peaks
+        # --- Newmark update in the predictor parts alone (three arrays fewer to update and to
+        # shift than _newmark_update's), support forces, peaks: the linear supports' forces
+        # are formed in the update, the tensionless ones in the check above
         for w in range(nwin):
             nv = wv[w]
-            _newmark_update(td[w], ud[w], vd[w], ad[w], Yd[w], Zd[w], nv, nm, p, dt)
-            _newmark_update(tr[w], ur[w], vr[w], ar[w], Yr[w], Zr[w], nv, nm, p, dt)
             Rww = Rw[w]
+            _predictor_update(td[w], Yd[w], Zd[w], nv, nm, p, not tensionless, Rww, sw[w], kw[w], cw[w])
+            _predictor_update(tr[w], Yr[w], Zr[w], nv, nm, p, False, Rww, sw[w], kw[w], cw[w])
             a_first, a_last = wax0[w], wax1[w]
             g0w = start[w]
-            if not tensionless:
-                sww, kww, cww, udw, vdw = sw[w], kw[w], cw[w], ud[w], vd[w]
-                for j in range(nv):
-                    Rww[j] = sww[j] + (kww[j] * udw[j + 1] + cww[j] * vdw[j + 1])
             if a_last - a_first == 1:
                 for j in range(wn[w]):
                     peak_ax[a_first, g0w + j] = max(peak_ax[a_first, g0w + j], Rww[j])
@@ -967,16 +1017,15 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                 for j in range(cut[i], cut[i + 1]):
                     peak_ax[ab, g0w + j] = max(peak_ax[ab, g0w + j], Rww[j])
 
+        # the vehicle's new state: the wheels' unit responses added DOF-wise over contiguous
+        # rows (gathered DOF by DOF through the axle tables, this was scalar code and 8 % of a
+        # train's step), then one Newmark update over the DOFs of all blocks
         for b in range(nblk):
-            for i in range(nbd):
-                znew = zfree[b, i]
-                for r in range(nbax[b]):
-                    m2 = bax[b, r]
-                    znew += Pn[m2] * zu[b, i, loc[m2]]
-                an = a0c * (znew - z[b, i]) - a2c * zdv[b, i] - a3c * zdd[b, i]
-                zdv[b, i] = zdv[b, i] + dt * ((1.0 - gamma) * zdd[b, i] + gamma * an)
-                zdd[b, i] = an
-                z[b, i] = znew
+            for r in range(nbax[b]):
+                pr = Pn[bax[b, r]]
+                for i in range(nbd):
+                    zfree[b, i] += pr * zub[b, r, i]
+        _vehicle_update(zf, zdvf, zddf, zfl, nz, nm, dt)
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[blk[a], wdof[a]]
@@ -991,6 +1040,9 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
 
     stats = np.array([n_rounds, max_rounds, n_rest_events, n_sweeps, n_gs], np.int64)
     return P, zw, peak_ax, hist, stats, position, time
+
+
+
 
 
 #: vehicle DOFs of the single-window kernel's vector lanes (the four-axle car has 10)
@@ -1029,8 +1081,8 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
                          "CAR_LANES DOFs and linear supports only")
     B = Bc.reshape(2, 2)
     inv_l = 1.0 / l
-    gamma = 0.5
-    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
+    nm = newmark_constants(dt)
+    a0c, a1c, a2c, a3c, a4c, a5c = nm
     nax = offset.shape[0]
     nbd = z0.shape[1]
     nw = wn[0]
@@ -1148,8 +1200,6 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             nbi[a, m2] = m2
             cv[a, m2] = -zu[0, wdof[a], loc[m2]]
     Cn = np.zeros((nax, nax))
-    c2z = 2.0 * a1c
-    cyu = 4.0 * a0c + 2.0 * p * a1c
     Hc = np.zeros((nax, nax, 4, 4))
     Hon = np.zeros((nax, nax), np.bool_)
     stale = True
@@ -1305,12 +1355,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             pr = Pn[bax[0, r]]
             for i in range(L):
                 zn[i] += pr * zup[r, i]
-        for i in range(L):
-            znew = zn[i]
-            an = a0c * (znew - z[i]) - a2c * zdv[i] - a3c * zdd[i]
-            zdv[i] = zdv[i] + dt * ((1.0 - gamma) * zdd[i] + gamma * an)
-            zdd[i] = an
-            z[i] = znew
+        _vehicle_update(z, zdv, zdd, zn, L, nm, dt)
         # --- the rail: free response plus the wheels' unit responses, Newmark update, peaks
         # summed as one chain of multiply-adds per node (general_kernel sums each wheel's four
         # terms as a tree first): one operation fewer per term, on the step's critical path
@@ -1323,25 +1368,10 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             for j in range(nv):
                 td[j] = td[j] + c0 * gd[a, 0, j] + c1 * gd[a, 1, j] + c2 * gd[a, 2, j] + c3 * gd[a, 3, j]
                 tr[j] = tr[j] + c0 * gr[a, 0, j] + c1 * gr[a, 1, j] + c2 * gr[a, 2, j] + c3 * gr[a, 3, j]
-        # The update in the predictor parts alone: with the average-acceleration constants
-        # (a3 = a4 = 1, a5 = 0, a1 a2 = 2 a0) Newmark's v' = a1 u' - y2 and a' = a0 u' - y1, so
-        # y2' = 2 a1 u' - y2 and y1' = 4 a0 u' - a2 y2 - y1, and with Y = y1 + p y2, Z = y2:
-        # Y' = (4 a0 + 2 p a1) u' - Y - a2 Z. The displacements, velocities and accelerations
-        # need not be stored (general_kernel's _newmark_update keeps them): one loop per DOF
-        # family instead of two, each writing fewer arrays, 9 % of the step.
-        for j in range(nv):
-            i = j + 1
-            t = td[j]
-            zo = Zd[i]
-            Zd[i] = c2z * t - zo
-            Yd[i] = (cyu * t - Yd[i]) - a2c * zo
-            Rw[j] = sw[j] + (kw[j] * t + cw[j] * (a1c * t - zo))
-        for j in range(nv):
-            i = j + 1
-            t = tr[j]
-            zo = Zr[i]
-            Zr[i] = c2z * t - zo
-            Yr[i] = (cyu * t - Yr[i]) - a2c * zo
+        # the update in the predictor parts alone: one loop per DOF family instead of
+        # _newmark_update's two, 9 % of the step
+        _predictor_update(td, Yd, Zd, nv, nm, p, True, Rw, sw, kw, cw)
+        _predictor_update(tr, Yr, Zr, nv, nm, p, False, Rw, sw, kw, cw)
         cut[0] = 0
         for i in range(1, nax):
             ab = nax - i
