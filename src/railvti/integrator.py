@@ -471,7 +471,7 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
     check_plausible("dt", "dt", dt)
     if window == "auto" and track.two_layer is not None:
         from .twolayer import two_layer_window
-        window = two_layer_window(track, _largest_wheel_load(vehicle))
+        window = two_layer_window(track)
     elif window == "auto":
         window = default_window(track, _largest_wheel_load(vehicle)) if track.tensionless else default_window(track)
     elif window is not None:

@@ -53,8 +53,8 @@ from .track import (STATIC_PADDING, Track, assemble_rail_band, element_stiffness
                     padding_nodes, self_weight_load, static_supports,
                     unloaded_state)
 from .vehicle import _static_wheel_loads
-from .window import (FREE, CONTACT, RESTING, MAX_ACTIVE_SET, _contact_gauss_seidel, _unit_load_response,
-                     _window_load, newmark_constants, shift)
+from .window import (FREE, CONTACT, RESTING, MAX_ACTIVE_SET, _contact_gauss_seidel, _nearest_axle_peaks,
+                     _unit_load_response, _window_load, newmark_constants, shift)
 
 __all__ = ["static_solution", "two_layer_window", "two_layer_pass", "AdaptiveWindow"]
 
@@ -165,15 +165,14 @@ class AdaptiveWindow(int):
         return obj
 
 
-def two_layer_window(track: Track, load: float = 103e3) -> int:
+def two_layer_window(track: Track) -> int:
     """Default moving window [sleepers either side] of a two-layer track.
 
     Linear ballast: the single-layer window (:func:`railvti.integrator.default_window`) of the
     static series stiffness of pad and ballast. Tensionless ballast: an :class:`AdaptiveWindow`
     of at least that size, whose ends follow the rail's response during the pass (where sleepers
-    hang, the rail spans them and the load reaches 10-45 sleepers). ``load`` [N], the static
-    wheel load, is not needed: the window's tolerances are relative to the pass's own deflection
-    under the wheels.
+    hang, the rail spans them and the load reaches 10-45 sleepers). It needs no wheel load: the
+    window's tolerances are relative to the pass's own deflection under the wheels.
 
     References
     ----------
@@ -744,20 +743,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             Zr[i] = c2z * t - zo
             Yr[i] = (cyu * t - Yr[i]) - a2c * zo
         # a node's force is attributed to the nearest axle of the window
-        if nax == 1:
-            for j in range(nvp):
-                pkb[0, j] = max(pkb[0, j], rb[j])
-        else:
-            cut[0] = 0
-            for i in range(1, nax):
-                ab = nax - i
-                mid = 0.5 * (sax[ab] + sax[ab - 1]) - start
-                cut[i] = min(max(int(np.floor(mid)) + 1, 0), nw)
-            cut[nax] = nw
-            for i in range(nax):
-                ab = nax - 1 - i
-                for j in range(cut[i], cut[i + 1]):
-                    pkb[ab, j] = max(pkb[ab, j], rb[j])
+        _nearest_axle_peaks(pkb, rb, sax, start, 0, nax, nvp if nax == 1 else nw, 0, cut)
         scale = 0.0
         for a in range(nax):
             P[n, a] = Pn[a]

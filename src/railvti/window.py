@@ -458,6 +458,29 @@ def _coupling_lists(wax0, wax1, offset, blk, wdof, loc, zu, near):
     return awin, nbc, nbi, cv, mirror
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _nearest_axle_peaks(peak, force, sax, start, a_first, na, n, offset, cut):
+    """Raise each axle's peak support forces ``peak[a, offset + j]`` by the window's node forces
+    ``force[j]`` (``j < n``), a node attributed to the nearest of the window's axles ``a_first ..
+    a_first + na - 1`` (axle positions ``sax`` in nodes, window's first node ``start``): the
+    peaks of one pass are then those each axle caused (docs/theory.md, "Long windows")."""
+    if na == 1:
+        for j in range(n):
+            peak[a_first, offset + j] = max(peak[a_first, offset + j], force[j])
+        return
+    # cut[i] is the first node of the i-th axle's part, counted from the window's rear
+    cut[0] = 0
+    for i in range(1, na):
+        ab = a_first + na - i  # the axle behind the midpoint
+        mid = 0.5 * (sax[ab] + sax[ab - 1]) - start
+        cut[i] = min(max(int(np.floor(mid)) + 1, 0), n)
+    cut[na] = n
+    for i in range(na):
+        ab = a_first + na - 1 - i
+        for j in range(cut[i], cut[i + 1]):
+            peak[ab, offset + j] = max(peak[ab, offset + j], force[j])
+
+
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
 def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out):
     """Run one pass (see the module notes). Arguments are grouped:
@@ -997,25 +1020,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
             Rww = Rw[w]
             _predictor_update(td[w], Yd[w], Zd[w], nv, nm, p, not tensionless, Rww, sw[w], kw[w], cw[w])
             _predictor_update(tr[w], Yr[w], Zr[w], nv, nm, p, False, Rww, sw[w], kw[w], cw[w])
-            a_first, a_last = wax0[w], wax1[w]
-            g0w = start[w]
-            if a_last - a_first == 1:
-                for j in range(wn[w]):
-                    peak_ax[a_first, g0w + j] = max(peak_ax[a_first, g0w + j], Rww[j])
-                continue
-            # nearest-axle split of the window's nodes: cut[i] is the first node of the i-th
-            # axle's part, counted from the window's rear
-            na = a_last - a_first
-            cut[0] = 0
-            for i in range(1, na):
-                ab = a_first + na - i  # the axle behind the midpoint
-                mid = 0.5 * (sax[ab] + sax[ab - 1]) - start[w]
-                cut[i] = min(max(int(np.floor(mid)) + 1, 0), wn[w])
-            cut[na] = wn[w]
-            for i in range(na):
-                ab = a_first + na - 1 - i
-                for j in range(cut[i], cut[i + 1]):
-                    peak_ax[ab, g0w + j] = max(peak_ax[ab, g0w + j], Rww[j])
+            _nearest_axle_peaks(peak_ax, Rww, sax, start[w], wax0[w], wax1[w] - wax0[w], wn[w], start[w], cut)
 
         # the vehicle's new state: the wheels' unit responses added DOF-wise over contiguous
         # rows (gathered DOF by DOF through the axle tables, this was scalar code and 8 % of a
@@ -1372,16 +1377,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
         # _newmark_update's two, 9 % of the step
         _predictor_update(td, Yd, Zd, nv, nm, p, True, Rw, sw, kw, cw)
         _predictor_update(tr, Yr, Zr, nv, nm, p, False, Rw, sw, kw, cw)
-        cut[0] = 0
-        for i in range(1, nax):
-            ab = nax - i
-            mid = 0.5 * (sax[ab] + sax[ab - 1]) - start
-            cut[i] = min(max(int(np.floor(mid)) + 1, 0), nw)
-        cut[nax] = nw
-        for i in range(nax):
-            ab = nax - 1 - i
-            for j in range(cut[i], cut[i + 1]):
-                pwa[ab, j] = max(pwa[ab, j], Rw[j])
+        _nearest_axle_peaks(pwa, Rw, sax, start, 0, nax, nw, 0, cut)
         for a in range(nax):
             P[n, a] = Pn[a]
             zw[n, a] = z[wdof[a]]
