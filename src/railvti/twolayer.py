@@ -54,7 +54,7 @@ from .track import (STATIC_PADDING, Track, assemble_rail_band, element_stiffness
                     unloaded_state)
 from .vehicle import _static_wheel_loads
 from .window import (FREE, CONTACT, RESTING, MAX_ACTIVE_SET, _contact_gauss_seidel, _nearest_axle_peaks,
-                     _unit_load_response, _window_load, newmark_constants, shift)
+                     _predictor_update, _unit_load_response, _window_load, newmark_constants, shift)
 
 __all__ = ["static_solution", "two_layer_window", "two_layer_pass", "AdaptiveWindow"]
 
@@ -386,9 +386,9 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     z0, zc, Az, Av, Aa, zu, wdof = vehicle
     B = Bc.reshape(2, 2)
     gamma = 0.5
-    a0c, a1c, a2c, a3c, a4c, a5c = newmark_constants(dt)
+    nm = newmark_constants(dt)
+    a0c, a1c, a2c, a3c, a4c, a5c = nm
     c2z = 2.0 * a1c
-    cyu = 4.0 * a0c + 2.0 * p * a1c
     nax = offset.shape[0]
     nbd = z0.shape[0]
     n_nodes = kb.shape[0]
@@ -730,18 +730,8 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             yo = y2[j]
             y2[j] = c2z * v - yo
             y1[j] = (4.0 * a0c * v - y1[j]) - a2c * yo
-        for j in range(nvp):
-            i = j + 1
-            t = td[j]
-            zo = Zd[i]
-            Zd[i] = c2z * t - zo
-            Yd[i] = (cyu * t - Yd[i]) - a2c * zo
-        for j in range(nvp):
-            i = j + 1
-            t = tr[j]
-            zo = Zr[i]
-            Zr[i] = c2z * t - zo
-            Yr[i] = (cyu * t - Yr[i]) - a2c * zo
+        _predictor_update(td, Yd, Zd, nvp, nm, p, False, td, td, td, td)
+        _predictor_update(tr, Yr, Zr, nvp, nm, p, False, tr, tr, tr, tr)
         # a node's force is attributed to the nearest axle of the window
         _nearest_axle_peaks(pkb, rb, sax, start, 0, nax, nvp if nax == 1 else nw, 0, cut)
         scale = 0.0
