@@ -454,3 +454,19 @@ def test_calibration_settings_in_the_wrong_unit_are_refused(field, value, said):
 def test_the_settings_defaults_are_accepted():
     assert rv.CalibrationSettings(map_smoothing=0.0).map_smoothing == 0.0   # 0: no moving average
     assert rv.InitialisationSettings(smoothing=3.0, height_mean=-1e-3).smoothing == 3.0
+
+
+@pytest.mark.parametrize("cls, field, value", [
+    ("InitialisationSettings", "tolerance", 1e-4),      # 0.1 um given in mm
+    ("InitialisationSettings", "tolerance", 1e-10),
+    ("InitialisationSettings", "height_mean", 1.0),     # 1 mm given as m
+    ("CalibrationSettings", "s0", 3e-12),               # the search (s0/100 .. 100 s0) misses 1e-9 .. 5e-9
+])
+def test_settings_outside_their_usual_range_are_warned_about(cls, field, value):
+    with pytest.warns(PlausibilityWarning, match=field):
+        getattr(rv, cls)(**{field: value})
+
+
+def test_a_starting_s_in_the_wrong_unit_is_refused():
+    with pytest.raises(ValueError, match="s0 = .*largest plausible settlement parameter"):
+        rv.CalibrationSettings(s0=3e-6)

@@ -24,7 +24,7 @@ import re
 from types import SimpleNamespace
 from typing import Annotated, Any, Literal
 
-from pydantic import AfterValidator, ConfigDict, Field, ValidationError, create_model
+from pydantic import AfterValidator, BeforeValidator, ConfigDict, Field, ValidationError, create_model
 from pydantic_core import PydanticUndefined
 
 from ._plausible import RANGES, judge
@@ -118,7 +118,6 @@ def choice(default, choices: dict, *, doc="", normalise=None):
     meta = dict(kind="choice", choices=choices, doc=doc, what="one of " + ", ".join(map(repr, choices)))
     typ = Literal[tuple(choices)]
     if normalise is not None:
-        from pydantic import BeforeValidator
         typ = Annotated[typ, BeforeValidator(lambda v: normalise(v) if isinstance(v, str) else v)]
     return _field(typ, default, meta)
 

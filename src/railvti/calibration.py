@@ -257,7 +257,7 @@ class CalibrationSettings:
     smoothing: float | None = 3.0
 
     def __post_init__(self):
-        check_positive("s0", self.s0, unit="mm per pass per kN^alpha")
+        check_plausible("settlement_s", "s0", check_positive("s0", self.s0, unit="mm per pass per kN^alpha"))
         if not 0.0 < check_positive("tol", self.tol) < 1.0:
             raise ValueError(f"tol = {self.tol!r}: must be a relative tolerance, 0 < tol < 1")
         if check_positive("map_smoothing", self.map_smoothing, unit="m", allow_zero=True) > 0:
