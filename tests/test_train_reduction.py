@@ -68,13 +68,13 @@ def test_identical_wagons_computed_once_reproduce_the_whole_train():
     auto = rv.simulate_pass(track, train, V90, roughness=_rail)
     off = rv.simulate_pass(track, train, V90, roughness=_rail, train_reduction="off")
     red = auto.info["train_reduction"]
-    assert red["mode"] == "auto" and red["cars"] == 9 and red["simulated_cars"] == 5
-    assert red["multiplicity"] == 5 and red["repeated_cars"] == (3, 7) and red["agreement"] <= 1e-3
+    assert red["mode"] == "auto" and red["cars"] == 9 and red["simulated_cars"] == 4
+    assert red["multiplicity"] == 6 and red["repeated_cars"] == (2, 7) and red["agreement"] <= 1e-3
     n_ax = len(train.axle_offsets)
     assert auto.axle_peak_sleeper_force.shape == off.axle_peak_sleeper_force.shape == (n_ax, track.n_sleepers)
     assert np.array_equal(auto.axle_offsets, off.axle_offsets)
-    assert auto.contact_force.shape[1] == red["simulated_axles"] == 20
-    assert np.array_equal(auto.contact_axles, [*range(16), *range(32, 36)])  # repeated: car 3
+    assert auto.contact_force.shape[1] == red["simulated_axles"] == 16
+    assert np.array_equal(auto.contact_axles, [*range(12), *range(32, 36)])  # repeated: car 2
     assert off.info["train_reduction"]["simulated_cars"] == 9
     mean_peak = np.mean(off.peak_sleeper_force)
     assert np.max(np.abs(auto.peak_sleeper_force - off.peak_sleeper_force)) < 2e-3 * mean_peak
@@ -84,7 +84,7 @@ def test_identical_wagons_computed_once_reproduce_the_whole_train():
     assert np.max(np.abs(Pa - Po) / Po) < 2e-3
     # the lead-in is the simulated train's: 30 m beyond its own span
     assert auto.info["lead_in"] == pytest.approx(30.0 + integrator.axle_span(
-        rv.Train(train.cars[:5], train.gaps[:4])))
+        rv.Train(train.cars[:4], train.gaps[:3])))
 
 
 def test_short_rows_and_histories_run_every_axle():
@@ -93,7 +93,7 @@ def test_short_rows_and_histories_run_every_axle():
     a = rv.simulate_pass(track, train, 160 / 3.6)
     b = rv.simulate_pass(track, train, 160 / 3.6, train_reduction="off")
     assert a.info["train_reduction"]["simulated_cars"] == 4
-    assert "no row of 6" in a.info["train_reduction"]["reason"]
+    assert "no row of 5" in a.info["train_reduction"]["reason"]
     assert a.contact_axles is None and np.array_equal(a.contact_force, b.contact_force)
     h = rv.simulate_pass(_track(60, 1), _freight(6), V90, history_sleepers=[10])
     assert "history" in h.info["train_reduction"]["reason"]
@@ -111,17 +111,17 @@ def test_bad_reduction_options_are_refused(kwargs, match):
 def test_a_row_between_other_cars_keeps_them_and_their_gaps():
     """Two locomotives ahead, a coach and a locomotive behind the row of 7 wagons, gaps of their
     own: the cars around the row are simulated as they are, the tail shifted forward by the
-    three cars left out."""
+    four cars left out."""
     loco, wagon = rv.Car.locomotive(), rv.Car.freight_wagon()
     train = rv.Train([loco, loco] + [wagon] * 7 + [rv.Car.coach(), loco], gaps=[3.0, 3.5] + [3.24] * 6 + [4.0, 3.6])
     track = _track(150, 21)
     auto = rv.simulate_pass(track, train, V90, roughness=_rail)
     off = rv.simulate_pass(track, train, V90, roughness=_rail, train_reduction="off")
     red = auto.info["train_reduction"]
-    assert red["row"] == (2, 9) and red["simulated_cars"] == 8 and red["multiplicity"] == 4
+    assert red["row"] == (2, 9) and red["simulated_cars"] == 7 and red["multiplicity"] == 5
     assert np.allclose(auto.axle_loads, off.axle_loads) and np.array_equal(auto.axle_offsets, off.axle_offsets)
     tail = auto.contact_axles >= 24  # the row's last wagon and the cars behind it
-    np.testing.assert_allclose(auto.column_offsets[tail], off.axle_offsets[auto.contact_axles[tail]] - 3 * 15.74)
+    np.testing.assert_allclose(auto.column_offsets[tail], off.axle_offsets[auto.contact_axles[tail]] - 4 * 15.74)
     mean_peak = np.mean(off.peak_sleeper_force)
     assert np.max(np.abs(auto.axle_peak_sleeper_force - off.axle_peak_sleeper_force)) < 2e-3 * mean_peak
     assert np.max(np.abs(auto.axle_peak_contact_force - off.axle_peak_contact_force) / off.axle_peak_contact_force) < 2e-3

@@ -414,15 +414,17 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
         (docs/theory.md, "Moving window", "Identical cars"). In the longest row of identical
         cars (same car, same gaps) every interior car meets each point of the track in the same
         configuration, so its forces repeat. The pass runs a shorter train, with the row cut to
-        ``K`` cars (4, then 5, 6, ...): the leading cars, one repeated car and the tail; it is
-        accepted when the repeated car and the car ahead of it agree to ``1e-3`` (each
-        axle's peak sleeper forces, relative to the mean peak sleeper force, and its largest
+        ``K`` cars (3, then 4, 5, ...): the leading car, one repeated car and the tail; it is
+        accepted when the bogies of the repeated car's neighbours that face away from it (the
+        rear one of the car ahead, the front one of the car behind) agree with the repeated
+        car's own to ``1e-3`` (each axle's peak sleeper forces, relative to the mean peak sleeper
+        force, and its largest
         contact force on the section, relative to itself). The repeated car then stands for all interior cars
         of the row: ``axle_peak_sleeper_force`` (and so the load cycles a settlement law counts),
         ``axle_offsets`` and ``axle_loads`` have a row for every axle of the train, the repeated
         ones copies of the simulated car's; ``contact_force`` and ``wheel_displacement`` are the
         simulated train's (``contact_axles``). Lead-in and lead-out are those of the simulated
-        train (a given ``lead_in`` keeps its clearance beyond the train). Rows of fewer than six
+        train (a given ``lead_in`` keeps its clearance beyond the train). Rows of fewer than five
         cars, a history request or no agreement up to the whole row run every axle.
         ``info["train_reduction"]`` says what was simulated, what was repeated and how often,
         the agreement reached and the attempts. ``"off"``: every axle simulated. A number in
@@ -545,7 +547,7 @@ def _reduced_train_pass(track, train, speed, dt, roughness, window, lead_in, lea
     n_run = j - i
     span = axle_span(train)
     attempts = []
-    K = 4
+    K = 3
     while n_run >= K + 2:
         cars = train.cars[:i] + train.cars[i:i + K] + train.cars[j:]
         gaps = train.gaps[:i + K - 1] + train.gaps[j - 1:]
@@ -553,21 +555,16 @@ def _reduced_train_pass(track, train, speed, dt, roughness, window, lead_in, lea
         sim_span = axle_span(sim)
         li = LEAD_IN_CLEAR + sim_span if lead_in is None else lead_in - span + sim_span
         res = _general_pass(track, sim, speed, dt, roughness, window, li, lead_out, None)
-        rep = i + K - 2  # the repeated car, in the simulated train; the one ahead is compared
-        first = _car_axles(sim)
-        ahead = np.arange(first[rep - 1], first[rep])
-        this = np.arange(first[rep], first[rep + 1])
-        F = res.axle_peak_sleeper_force
-        Pmax = res.axle_peak_contact_force
-        agree = max(float(np.max(np.abs(F[this] - F[ahead]))) / float(np.mean(res.peak_sleeper_force)),
-                    float(np.max(np.abs(Pmax[this] - Pmax[ahead]) / Pmax[ahead])))
+        rep = i + K - 2  # the repeated car, in the simulated train, between two cars of the row
+        agree = _facing_agreement(res, _car_axles(sim), rep)
         attempts.append(dict(row_cars=K, agreement=agree))
         if agree <= train_tol:
             break
         K += 1
     else:
         return None, (f"no agreement to train_tol = {train_tol:g} before the whole row ({attempts})"
-                      if attempts else "no row of 6 identical cars")
+                      if attempts else "no row of 5 identical cars")
+    first = _car_axles(sim)
     # every car of the train -> the simulated car that stands for it
     source_car = [c if c < rep else rep if c < j - 1 else c - (n_run - K) for c in range(len(train.cars))]
     first_full = _car_axles(train)
@@ -576,13 +573,37 @@ def _reduced_train_pass(track, train, speed, dt, roughness, window, lead_in, lea
     info = dict(res.info)
     info["train_reduction"] = dict(
         mode="auto", cars=len(train.cars), simulated_cars=len(sim.cars), row=(i, j),
-        repeated_cars=(rep, j - 2), multiplicity=n_run - K + 1, compared_cars=(rep - 1, rep),
+        repeated_cars=(rep, j - 2), multiplicity=n_run - K + 1, compared_cars=(rep - 1, rep + 1),
         agreement=attempts[-1]["agreement"], train_tol=train_tol, attempts=attempts,
         axle_source=axle_source, simulated_axles=int(first[-1]), axles=int(first_full[-1]),
         simulated_offsets=np.asarray(sim.axle_offsets, float), simulated_axle_loads=res.axle_loads)
     return replace(res, axle_peak_sleeper_force=res.axle_peak_sleeper_force[axle_source],
                    axle_offsets=np.asarray(train.axle_offsets, float), axle_loads=res.axle_loads[axle_source],
                    contact_axles=contact_axles, info=info), None
+
+
+def _facing_agreement(res, first, rep):
+    """How far the repeated car ``rep`` of a reduced train's pass is from an interior car: the
+    largest difference between the bogie of each neighbour that faces away from it and the same
+    bogie of ``rep``.
+
+    The neighbours' facing bogies (the rear one of the car ahead, the front one of the car
+    behind) couple to ``rep`` through the rail across its couplings; each is moved by the car
+    beyond its neighbour only through its own car body. Where those bogies agree with ``rep``'s
+    own, the neighbours move like interior cars at ``rep``, and so does ``rep``. Per axle: the
+    peak sleeper forces relative to the mean peak sleeper force, and the largest contact force
+    relative to itself."""
+    n = first[rep + 1] - first[rep]
+    half = (n + 1) // 2  # the leading (trailing) bogie's axles: the first (last) half of the car's
+    F, P = res.axle_peak_sleeper_force, res.axle_peak_contact_force
+    mean_peak = float(np.mean(res.peak_sleeper_force))
+    worst = 0.0
+    for other, own in ((first[rep] - half, first[rep + 1] - half),  # rear bogies: the car ahead's, rep's
+                       (first[rep + 1], first[rep])):  # front bogies: the car behind's, rep's
+        a, b = np.arange(other, other + half), np.arange(own, own + half)
+        worst = max(worst, float(np.max(np.abs(F[a] - F[b]))) / mean_peak,
+                    float(np.max(np.abs(P[a] - P[b]) / P[b])))
+    return worst
 
 
 def _largest_wheel_load(vehicle) -> float:
