@@ -424,10 +424,6 @@ def _forecasts(result: StudyResult, tasks, out: Path, progress, warn):
         if plan is not None:
             result.plans[key] = plan
         result.files.append(write_netcdf(f, out / f"{forecast_name(cfg.sections[t.section].slug, t.variant)}.nc"))
-    band_root = out / ".forecast-band"
-    if band_root.is_dir():
-        import shutil
-        shutil.rmtree(band_root, ignore_errors=True)
 
 
 def _plan(history, fc, origin, calibration, key, warn):
@@ -460,6 +456,8 @@ def _band(result: StudyResult, task, r: SectionResult, out: Path, progress, warn
              if fc.band_settlement_cov > 0 else None)
     vehicle, speed, traffic = cfg.loop_inputs(cfg.base_variant)
     run = cfg.run
+    # the realisations stay in out/.forecast-band: a rerun, or a killed run resumed, reads back
+    # each one whose inputs are unchanged (batch.task_digest) instead of running it again
     with _bar(progress, desc=f"band {task.name.removeprefix('history_')}", total=fc.band_realisations,
               unit="run") as bar:
         def cb(done, total, name, _b=bar):
