@@ -146,13 +146,28 @@ class PassResult:
         off = self.column_offsets
         lo = np.searchsorted(self.position, self.sleeper_positions[0] + off, side="left")
         hi = np.searchsorted(self.position, self.sleeper_positions[-1] + off, side="right")
-        peak = np.array([P[i:j, col].max() if j > i else -np.inf for col, (i, j) in enumerate(zip(lo, hi))])
+        # the steps where every column is on the section, reduced row-wise (contiguous: a column
+        # at a time over its strided range cost 3 times as long), then each column's own ends
+        a, b = int(lo.max()), int(hi.min())
+        peak = P[a:b].max(axis=0) if b > a else np.full(P.shape[1], -np.inf)
+        for col, (i, j) in enumerate(zip(lo, hi)):
+            for e0, e1 in ((i, min(j, a)), (max(i, b), j)):
+                if e1 > e0:
+                    peak[col] = max(peak[col], P[e0:e1, col].max())
         source = self.info.get("train_reduction", {}).get("axle_source")
         return peak if source is None else peak[source]
 
+    def section_steps(self) -> slice:
+        """The steps with the (leading) wheel between the first and last sleeper (positions
+        increase with the step, so they are one range)."""
+        return slice(int(np.searchsorted(self.position, self.sleeper_positions[0], side="left")),
+                     int(np.searchsorted(self.position, self.sleeper_positions[-1], side="right")))
+
     def on_section(self) -> np.ndarray:
         """Boolean mask of the steps with the (leading) wheel between the first and last sleeper."""
-        return (self.position >= self.sleeper_positions[0]) & (self.position <= self.sleeper_positions[-1])
+        mask = np.zeros(self.position.shape, bool)
+        mask[self.section_steps()] = True
+        return mask
 
 
 def default_window(track: Track, load: float = 103e3) -> int:

@@ -311,7 +311,7 @@ class _Loop:
         """One pass of each class: the axles' peak forces (rows) and each class's contact force spread."""
         results = [simulate_pass(current, veh, v, self.s.dt, **self.s.options) for veh, v, _, _, _ in self.classes]
         rows = np.concatenate([r.axle_peak_sleeper_force for r in results], axis=0)
-        return rows, [float(np.std(r.contact_force[r.on_section()])) for r in results]
+        return rows, [float(np.std(r.contact_force[r.section_steps()])) for r in results]
 
     def record(self, state, static, stds):
         """The state of an output day into ``state.records`` (``static``: the day's
