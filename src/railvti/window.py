@@ -855,16 +855,19 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                     tn[a] = t
                     dscale = max(dscale, abs(dfree[a]))
                 done = False
+                # the net free indentations of the first sweep; each later sweep's are these
+                # less the residual r of the convergence check, which is the change the new
+                # forces make to them (one pass over the couplings per sweep instead of two)
+                for a in range(nax):
+                    df = dfree[a]
+                    for i in range(nbc[a]):
+                        m2 = nbi[a, i]
+                        if m2 == a:
+                            caa[a] = Cn[a, i]
+                        else:
+                            df -= Cn[a, i] * Pn[m2]
+                    dfn[a] = df
                 for sweep in range(1, JACOBI_SWEEPS + 1):
-                    for a in range(nax):
-                        df = dfree[a]
-                        for i in range(nbc[a]):
-                            m2 = nbi[a, i]
-                            if m2 == a:
-                                caa[a] = Cn[a, i]
-                            else:
-                                df -= Cn[a, i] * Pn[m2]
-                        dfn[a] = df
                     for a in range(nax):
                         Pj[a], tj[a] = solve_condensed(dfn[a], caa[a], Gc[a], tn[a])
                     done = True
@@ -874,6 +877,7 @@ def general_kernel(track, rail, geometry, windows, axles, vehicle, options, out)
                             m2 = nbi[a, i]
                             if m2 != a:
                                 r += Cn[a, i] * (Pj[m2] - Pn[m2])
+                        dfn[a] -= r
                         if abs(r) > 1e-11 * dscale:
                             done = False
                     for a in range(nax):
@@ -1325,13 +1329,13 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
             tn[a] = t
             dscale = max(dscale, abs(dfree[a]))
         done = False
+        for a in range(nax):  # each later sweep's from the residual, as in general_kernel
+            df = dfree[a]
+            for m2 in range(nax):
+                if m2 != a:
+                    df -= Cn[a, m2] * Pn[m2]
+            dfn[a] = df
         for sweep in range(1, JACOBI_SWEEPS + 1):
-            for a in range(nax):
-                df = dfree[a]
-                for m2 in range(nax):
-                    if m2 != a:
-                        df -= Cn[a, m2] * Pn[m2]
-                dfn[a] = df
             for a in range(nax):
                 Pj[a], tj[a] = solve_condensed(dfn[a], Cn[a, a], Gc[a], tn[a])
             done = True
@@ -1340,6 +1344,7 @@ def single_window_kernel(track, rail, geometry, windows, axles, vehicle, options
                 for m2 in range(nax):
                     if m2 != a:
                         r += Cn[a, m2] * (Pj[m2] - Pn[m2])
+                dfn[a] -= r
                 if abs(r) > 1e-11 * dscale:
                     done = False
             for a in range(nax):
