@@ -330,16 +330,17 @@ def toml_value(v) -> str:
     return tomli_w.dumps({"x": v})[4:].strip()
 
 
-def example_lines(model, given: dict, commented: dict = (), notes: dict = ()) -> list:
+def example_lines(model, given: dict, commented: dict = (), notes: dict = (), own: bool = False) -> list:
     """The lines of a table of the example config: each ``given`` key as ``key = value``, each
     ``commented`` one commented out (a value None: the key alone), with the field's
-    description (or ``notes[key]``) as comment, wrapped at 118 characters below column 30."""
+    description (or ``notes[key]``; ``own``: only these) as comment, wrapped at 118 characters
+    below column 30."""
     import textwrap
     out = []
     for keys, lead in ((given, ""), (commented, "# ")):
         for key, v in dict(keys).items():
             line = f"{lead}{key}" + ("" if v is None else f" = {toml_value(v)}")
-            note = dict(notes).get(key, describe(model, key) if key in model.model_fields else "")
+            note = dict(notes).get(key, describe(model, key) if key in model.model_fields and not own else "")
             if not note:
                 out.append(line)
                 continue

@@ -30,7 +30,7 @@ import numpy as np
 import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
-from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, describe, dump, example_lines, finite, flag, hint,
+from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, dump, example_lines, finite, flag, hint,
                       meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, validate)
 from ._store import atomic_write
 from .contact import shortest_contact_period
@@ -1663,101 +1663,23 @@ def _drop_none(v):
 
 
 # --------------------------------------------------------------------------- example
-def _c(*lines) -> list:
-    return [f"# {x}".rstrip() for x in lines]
-
-
-def _template(blocks) -> str:
-    """A ``str.format`` template of the example blocks (lists of lines); ``@key@`` a placeholder."""
-    text = "\n".join(line for b in blocks for line in b) + "\n"
+def _example(name: str) -> str:
+    """The example config of the template ``railvti/templates/<name>.toml.j2`` as a ``str.format``
+    template (``@key@`` a placeholder): the template holds the prose, and each ``E(table,
+    given, commented, notes)`` there writes a table's keys with the example's values and the
+    declared descriptions as comments (:func:`railvti._schema.example_lines`)."""
+    import jinja2
+    tables = {**_TABLES, "settlement": _LAW_TABLES["linear_hettler"], "variants": VARIANTS, "welds": WELDS,
+              "traffic_class": TRAFFIC_CLASS, "recording_section": RECORDING_SECTION}
+    env = jinja2.Environment(loader=jinja2.PackageLoader("railvti", "templates"), keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined)
+    text = env.get_template(f"{name}.toml.j2").render(
+        E=lambda t, given, commented=(), notes=(), own=False: "\n".join(example_lines(tables[t], given, commented,
+                                                                                      notes, own)))
     return re.sub(r"@(\w+)@", r"{\1}", text.replace("{", "{{").replace("}", "}}"))
 
 
-def _paper_example() -> str:
-    """:data:`EXAMPLE_TOML`: the declared tables with the example's values and the fields' descriptions."""
-    E = example_lines
-    law = _LAW_TABLES["linear_hettler"]
-    return _template([
-        _c("railvti study configuration (TOML). Run it with:   railvti run @config_name@",
-           "Units are in the key names; relative paths are relative to this file's folder.",
-           "Rerunning the same command after an interruption resumes where the run stopped."),
-        ["", "[study]"], E(STUDY, {"name": "example study", "description": (
-            "The bundled SYNTHETIC example data: two sections, with and without under-sleeper pads")}),
-        [""], _c("One [[section]] per measured section. The file has the columns",
-                 "  position_m, deflection_mm, geometry_day000_mm, geometry_day021_mm, ...",
-                 "(one geometry column per recording-car run; the first run initialises the track).",
-                 "CSV always works; .parquet and .xlsx/.ods need the optional packages pyarrow / openpyxl / odfpy.",
-                 "Instead of geometry columns, one file per run:  geometry_files = { \"0\" = \"run0.csv\", \"21\" = "
-                 "\"run21.csv\" }", "(each with the columns position_m, geometry_mm)."),
-        ["[[section]]"], E(SECTION, {"name": "usp", "file": "@usp@"}, {"spacing_m": 0.6, "interpolate_gaps": False}),
-        _c("The short-wave rail irregularity of this section (0.1-3 m waves, welds): a separate measurement",
-           "(axle-box acceleration or a rail straightness trolley; the recording car's D1 filter removes it).",
-           "Columns position_m (the chainage of the section's file), rail_irregularity_mm (positive up); it",
-           "must cover the wheel range of a pass: 30 m before the first sleeper to 6 m after the last.",
-           "(Also as a table [section.rail_irregularity] below [[section]], with the keys of [rail_irregularity].)"),
-        E(SECTION, {"rail_irregularity": {"file": "@usp_irr@"}}),
-        ["", "[[section]]"], E(SECTION, {"name": "no_usp", "file": "@no_usp@",
-                                         "rail_irregularity": {"file": "@no_usp_irr@"}}),
-        [""], _c("Instead, one rail irregularity for every section (a section's own table replaces it), generated:",
-                 "[rail_irregularity]"),
-        E(RAIL_IRREGULARITY, {}, {"spectrum": "german", "level": "low", "band_m": [0.1, 3.0], "rms_mm": 0.1,
-                                  "seed": 1}),
-        E(RAIL_IRREGULARITY, {}, {"[[rail_irregularity.welds]]": None}, notes={
-            "[[rail_irregularity.welds]]": "optional, also with a file; repeat for several weld families"}),
-        E(WELDS, {}, {"spacing_m": 60.0, "depth_mm": 0.2, "length_m": 1.0, "kind": "peak"}),
-        ["", "[measurement]"], E(MEASUREMENT, {"load_kN": 103.0, "smoothing_m": 3.0, "geometry_band_m": [3.0, 25.0]},
-                                 {"synchronise": True}),
-        ["", "[track]"], E(TRACK, {"support_damping_kNs_per_m": 50.0, "supports": "linear"}),
-        _c("A section whose file has no deflection_mm column (no deflection run) needs an assumed stiffness,",
-           "which every output then names: one of"),
-        E(TRACK, {}, {"assumed_stiffness_kN_per_mm": 60.0, "assumed_deflection_mm": 0.7, "assumed_stiffness_cov": 0.25,
-                      "assumed_stiffness_correlation_length_m": 3.0}),
-        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}, {"E_Pa": 2.1e11, "I_m4": 3.055e-5, "A_m2": 7.686e-3,
-                                                            "density_kg_m3": 7850.0},
-                          notes={"preset": "\"UIC60\", \"rail_a\" (softer), \"rail_b\" (stiffer); or give values:"}),
-        ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}, {
-            "car_body_mass_kg": 6156.0, "bogie_mass_kg": 3079.75, "wheel_mass_kg": 1264.0, "wheel_radius_m": 0.5},
-            notes={"preset": "\"locomotive\", \"vehicle_a\" (light wheel), \"vehicle_b\" (heavy wheel); or:"}),
-        ["", "[run]"], E(RUN, {"speed_kmh": 100.0, "dt_s": 1e-4, "days": "measurements", "updates": "days",
-                               "max_increment_mm": 0.05, "subsection_length_m": 200.0}),
-        ["", "[traffic]"], E(TRAFFIC, {"mgt_per_day": 0.07, "axle_load_t": 21.0}),
-        [""], _c("A traffic mix instead of the one vehicle: delete [vehicle], run.speed_kmh, [traffic] and",
-                 "variants.vehicles, and give one [[traffic]] table per class. Every settlement update runs one",
-                 "pass of each class on the current track; each axle is one load cycle.", "[[traffic]]"),
-        E(TRAFFIC_CLASS, {}, {"name": "passenger", "cars": ["locomotive_car", "coach", "coach", "coach"],
-                              "gaps_m": [3.4, 3.4, 3.4], "speed_kmh": 140.0, "trains_per_day": 60.0}),
-        _c("", "[[traffic]]"),
-        E(TRAFFIC_CLASS, {}, {"name": "freight", "vehicle": {"preset": "freight_wagon", "wheel_mass_kg": 850.0},
-                              "speed_kmh": 90.0, "mgt_per_day": 0.04, "axle_load_t": 22.5}),
-        _c("", "Presets: the 1/8 cars \"locomotive\", \"vehicle_a\", \"vehicle_b\"; the four-axle cars",
-           "\"locomotive_car\", \"coach\", \"freight_wagon\". A train's wheels run from 30 m plus its length",
-           "(first to last axle) before the first sleeper to 6 m plus its length after the last: a rail",
-           "irregularity file must cover that (the example's files cover 30 m and 6 m, the 1/8 car's), or",
-           "generate the profile ([rail_irregularity] spectrum = ...), which covers every vehicle."),
-        ["", "[settlement]"], E(law, {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6,
-                                      "method": "synchronised"}),
-        ["", "[variants]                    # optional: the same study for other rails / vehicles (paper Tables 3 "
-             "and 4)"],
-        E(VARIANTS, {"rails": ["rail_a", "UIC60", "rail_b"], "vehicles": ["vehicle_a", "locomotive", "vehicle_b"]},
-          {"s_map": True}),
-        [""], _c("A maintenance forecast: when does each sub-section (run.subsection_length_m) reach the alert,",
-                 "intervention and immediate-action limits of its D1 longitudinal level (EN 13848-5: standard",
-                 "deviation and isolated defects), and when is it tamped? It replaces run.days: the loop runs to",
-                 "the horizon, with output every output_interval_days and on the measurement days. Delete both",
-                 "tables for the measured days only (the paper's study: railvti run without a config file)."),
-        ["[forecast]"], E(FORECAST, {"years": 10, "output_interval_days": 90, "speed_class": "auto",
-                                     "limit_bound": "lower"}),
-        _c("The shipped EN 13848-5 numbers are NOT verified against the standard's text (the run warns):",
-           "give your infrastructure manager's limits [mm] instead, any of"),
-        E(FORECAST, {}, {"alert_sigma_mm": 1.2, "intervention_peak_mm": 6.0, "band_realisations": 20},
-          notes={"alert_sigma_mm": "{alert,intervention,immediate_action}_{sigma,peak}_mm"}),
-        ["", "[maintenance]                 # tamping during the forecast"],
-        E(MAINTENANCE, {"automatic": True, "strategy": "subsection"}, {"tamping_days": [1826]}),
-        E(MAINTENANCE, {"residual": 0.5, "residual_offset_mm": 0.2, "ramp_m": 10.0}),
-        ["", "[output]"], E(OUTPUT, {"folder": "railvti-output", "figures": True, "report": True}, {"markdown": True})])
-
-
-EXAMPLE_TOML = _paper_example()
+EXAMPLE_TOML = _example("example_study")
 
 
 #: the examples of :func:`write_example` (``railvti init-config --example``)
@@ -1813,56 +1735,5 @@ def write_example(path="study.toml", force: bool = False, example: str = "paper"
 
 
 
-def _recording_example() -> str:
-    """:data:`RECORDING_EXAMPLE_TOML`: the declared tables with the recording example's values."""
-    def E(model, given, commented=(), **notes):  # only the comments that matter here
-        return example_lines(model, given, commented, notes={k: notes.get(k, "") for k in {**given, **dict(commented)}})
-    return _template([
-        _c("railvti study on recording-car exports (TOML). Run it with:   railvti run @config_name@",
-           "The exports next to this file are SYNTHETIC (railvti.data.exports): the bundled section \"no_usp\" as",
-           "a recording car would deliver it. Units are in the key names; relative paths are relative to this file."),
-        ["", "[study]"], E(STUDY, {"name": "recording-car example", "description": (
-            "Ten runs of a recording car over a year: 0.25 m samples, km + m chainage (descending), two rails, "
-            "odometer errors, no deflection")}),
-        [""], _c("One [[section]] per stretch of track; instead of a measurement table, one export per run:",
-                 "  recordings = [{ file = \"...\", date = \"2017-01-10\" }, ...]   (or day = 21 instead of date)",
-                 "Dates are year-month-day; day 0 is the section's first run. Each export has a row per sample",
-                 "(any step, e.g. 0.25 m) and the columns named in [measurement] below; other columns (flags,",
-                 "events, speed) are ignored, and empty cells are gaps. The runs are aligned with the first",
-                 "(railvti.synchronise: each run's odometer offset, scale and local errors) and brought onto the",
-                 "sleeper grid through an anti-alias low-pass (waves shorter than two sleeper spacings removed)."),
-        ["[[section]]"], E(RECORDING_SECTION, {"name": "example line", "spacing_m": 0.6, "interpolate_gaps": True},
-                           spacing_m="sleeper spacing [m]: the grid the runs are resampled to (required)",
-                           interpolate_gaps="bridge gaps longer than 1.5 spacings linearly (one run has a 2 m gap)"),
-        ["recordings = [", "@recordings@]"],
-        ["", "[measurement]"], E(MEASUREMENT, {"position_columns": ["km", "m"], "level_column": "mean",
-                                               "rail_columns": ["left_mm", "right_mm"]},
-                                 position_columns=describe(MEASUREMENT, "position_columns"),
-                                 level_column=describe(MEASUREMENT, "level_column"),
-                                 rail_columns=describe(MEASUREMENT, "rail_columns")),
-        E(MEASUREMENT, {}, {"synchronise": False}, synchronise="recordings are synchronised unless this is false"),
-        E(MEASUREMENT, {"load_kN": 103.0, "smoothing_m": 3.0, "geometry_band_m": [3.0, 25.0]},
-          load_kN="wheel load of the geometry measurement [kN]", smoothing_m=describe(MEASUREMENT, "smoothing_m"),
-          geometry_band_m="compare the model's geometry with the recordings in this band [m] (EN 13848 D1)"),
-        ["", "[track]"], E(TRACK, {"support_damping_kNs_per_m": 50.0}),
-        _c("No deflection run: the support stiffness is assumed (every output says so). Give the stiffness",
-           "(assumed_stiffness_kN_per_mm) or, as here, the deflection under the measurement load; the",
-           "coefficient of variation widens the Monte Carlo band of a forecast."),
-        E(TRACK, {"assumed_deflection_mm": 0.7, "assumed_stiffness_cov": 0.25,
-                  "assumed_stiffness_correlation_length_m": 3.0},
-          assumed_deflection_mm="a typical deflection of ballasted track without pads",
-          assumed_stiffness_cov="the stiffness varies from sleeper to sleeper by about this much ...",
-          assumed_stiffness_correlation_length_m="... over a few sleepers"),
-        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}),
-        ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}),
-        ["", "[run]"], E(RUN, {"speed_kmh": 100.0, "dt_s": 1e-4, "days": "measurements"},
-                         days="predict the days of the runs"),
-        ["", "[traffic]"], E(TRAFFIC, {"mgt_per_day": 0.07, "axle_load_t": 21.0}),
-        ["", "[settlement]"], E(_LAW_TABLES["linear_hettler"], {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6,
-                                                                "method": "synchronised"},
-                                s="calibrated on the synchronised runs"),
-        ["", "[output]"], E(OUTPUT, {"folder": "railvti-output", "figures": True, "report": True})])
-
-
-RECORDING_EXAMPLE_TOML = _recording_example()
+RECORDING_EXAMPLE_TOML = _example("example_recording")
 
