@@ -76,9 +76,14 @@ def range_text(lo, hi, unit, lo_incl=False, hi_incl=True) -> str:
     return f"{a} {lo:g} and {b} {hi:g}{u}"
 
 
-def hint(value, allowed) -> str:
-    close = difflib.get_close_matches(str(value), [str(a) for a in allowed], n=1, cutoff=0.4)
+def hint(value, allowed, cutoff=0.4) -> str:
+    close = difflib.get_close_matches(str(value), [str(a) for a in allowed], n=1, cutoff=cutoff)
     return f"; did you mean {close[0]!r}?" if close else ""
+
+
+def unknown(name: str, key, allowed, what="unknown key", listed="allowed") -> str:
+    """The message of an unknown ``key`` at ``name``: a "did you mean" and the ``allowed`` keys."""
+    return f"{name}: {what}" + hint(key, allowed, 0.5) + f" ({listed}: {', '.join(allowed)})"
 
 
 def _field(typ, default, meta: dict, **constraints):
@@ -145,7 +150,6 @@ def sub(model, default=None, *, many=False, one=False, doc="", what=None):
                     else f"a list of tables ({keys})")
     typ = list[model] if many else model
     if one:
-        from pydantic import BeforeValidator
         typ = Annotated[typ, BeforeValidator(lambda v: [v] if isinstance(v, dict) else v)]
     meta = dict(kind="sub", model=model, doc=doc, what=what)
     return _field(typ if default is REQUIRED else typ | None, default, meta, **({"min_length": 1} if many else {}))
@@ -185,10 +189,7 @@ def _message(model, prefix: str, err: dict, raw: dict) -> tuple[str, str]:
     name, model, key = _locate(model, prefix, err["loc"], raw)
     kind, v = err["type"], err.get("input")
     if kind == "extra_forbidden":
-        allowed = list(model.model_fields)
-        close = difflib.get_close_matches(key, allowed, n=1, cutoff=0.5)
-        return name, f"{name}: unknown key" + (f"; did you mean {close[0]!r}?" if close else "") + \
-            f" (allowed: {', '.join(allowed)})"
+        return name, unknown(name, key, list(model.model_fields))
     m = meta(model, key) if key in model.model_fields else {}
     if kind == "missing":
         return name, f"{name} is required ({m.get('what', 'a value')})"

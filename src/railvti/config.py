@@ -19,7 +19,6 @@ pipeline, :func:`railvti.runner.section_result`, which builds every track and ru
 """
 from __future__ import annotations
 
-import difflib
 import math
 import re
 import tomllib
@@ -31,7 +30,8 @@ import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
 from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, dump, example_lines, finite, flag, hint,
-                      meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, validate)
+                      meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, unknown,
+                      validate)
 from ._store import atomic_write
 from .contact import shortest_contact_period
 from .initialisation import ASSUMED_STIFFNESS_MAX_COV
@@ -823,13 +823,6 @@ class _Checker:
             self.error(fld, f"{shown or fld} = {file!r}: file not found ({path})")
         return path
 
-    def unknown(self, table: dict, prefix: str, allowed, what="key"):
-        for key in table:
-            if key not in allowed:
-                close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.5)
-                name = f"{prefix}.{key}" if prefix else str(key)
-                self.error(name, f"{name}: unknown {what}" + (f"; did you mean {close[0]!r}?" if close else "")
-                           + f" (allowed: {', '.join(allowed)})")
 
     def table(self, doc: dict, name: str) -> dict:
         t = doc.get(name, {})
@@ -994,10 +987,10 @@ _UNIQUE_SECTION = "section names must be unique (also {})"
 def _sections(ck: _Checker, doc, base_dir: Path, columns):
     raw = doc.get(SECTION_TABLE)
     if raw is None:
-        close = difflib.get_close_matches(SECTION_TABLE, [k for k in doc if k not in _TABLES], n=1, cutoff=0.6)
+        close = hint(SECTION_TABLE, [k for k in doc if k not in _TABLES], 0.6)
         ck.error("section", "no [[section]] given: a study needs at least one section with its measurement "
                             "file ([[section]] name = \"...\" file = \"....csv\")"
-                 + (f"; did you mean [[section]] instead of {close[0]!r}?" if close else ""))
+                 + close.replace("did you mean", "did you mean [[section]] instead of"))
         return (), []
     if isinstance(raw, dict):
         raw = [raw]
@@ -1111,11 +1104,9 @@ def _settlement(ck: _Checker, t):
     law = laws[_choice_key(law)]
     model = _LAW_TABLES[law]
     spec = [k for k in model.model_fields if k != "law"]
-    for key in t:
-        if key not in model.model_fields:
-            close = difflib.get_close_matches(str(key), spec, n=1, cutoff=0.5)
-            ck.error(f"settlement.{key}", f"settlement.{key}: not a parameter of law {law!r}"
-                     + (f"; did you mean {close[0]!r}?" if close else "") + f" (its parameters: {', '.join(spec)})")
+    for key in [k for k in t if k not in model.model_fields]:
+        ck.error(f"settlement.{key}", unknown(f"settlement.{key}", key, spec, f"not a parameter of law {law!r}",
+                                              "its parameters"))
     st = ck.check(model, {k: v for k, v in t.items() if k in model.model_fields and k != "law"}, "settlement")
     if st is None:
         return None, {"law": law}
@@ -1262,7 +1253,8 @@ def _memory_sections(ck: _Checker, doc, data):
 
 def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
     ck = _Checker()
-    ck.unknown(doc, "", list(_TABLES), what="table")
+    for key in [k for k in doc if k not in _TABLES]:
+        ck.error(key, unknown(key, key, list(_TABLES), "unknown table"))
     study = ck.check(STUDY, ck.table(doc, "study"), "study")
     raw_meas = ck.table(doc, "measurement")
     meas = ck.check(MEASUREMENT, raw_meas, "measurement")
