@@ -340,8 +340,16 @@ class StudyConfig:
                                  f"{n * sec.spacing:.4g} m long, shorter than one sub-section, so its forecast "
                                  "has no sub-section to judge against the limits; give a sub-section length "
                                  "within the section"))
-            problems += _axle_spacing_problems(self, sec, where)
-            problems += _deflection_problems(self, sec, i, where)
+            for c in self.traffic_classes:  # the first axles closer than a sleeper bay (each axle one load cycle)
+                for d, fld, what in [a for a in c.axle_distances() if a[0] < sec.spacing][:1]:
+                    problems.append((fld, f"{fld}: {what} is {d:.4g} m, shorter than the sleeper bay of {where} "
+                                          f"({sec.spacing:g} m); neighbouring axles must be at least one sleeper "
+                                          "spacing apart"))
+            if sec.deflection is None and self.assumed_stiffness is None:
+                problems.append((f"section[{i}].file", f"{where}: the measurements have no 'deflection_mm' column, so "
+                                 "the support stiffness is unknown; give [track] assumed_stiffness_kN_per_mm (1-2000 "
+                                 "kN/mm) or assumed_deflection_mm (0.01-50 mm under the measurement load), optionally "
+                                 "assumed_stiffness_cov"))
             sections.append(sec)
         if problems:
             raise ConfigError(self.source, problems)
@@ -381,19 +389,6 @@ class StudyConfig:
         if problems:
             raise ConfigError(self.source, problems)
         return out
-
-
-def _axle_spacing_problems(cfg: StudyConfig, sec, where: str) -> list:
-    """Neighbouring axles of a traffic class closer than the section's sleeper bay: the pass
-    needs them at least one sleeper spacing apart (each axle its own load cycle)."""
-    out = []
-    for c in cfg.traffic_classes:
-        for d, fld, what in c.axle_distances():
-            if d < sec.spacing:
-                out.append((fld, f"{fld}: {what} is {d:.4g} m, shorter than the sleeper bay of {where} "
-                                 f"({sec.spacing:g} m); neighbouring axles must be at least one sleeper spacing apart"))
-                break
-    return out
 
 
 def slugify(name: str) -> str:
@@ -1042,28 +1037,23 @@ def _dt_warnings(ck: _Checker, dt, vehicle, speed, where: str = ""):
 
 def _run(ck: _Checker, t, vehicle, classes=None):
     """``[run]``; ``vehicle`` the study's (checks of the time step), or ``classes``: the
-    ``(field, vehicle, speed [km/h])`` of a traffic mix, whose classes give the speeds."""
-    if classes is not None and "speed_kmh" in t:
+    TrafficClassConfig of a traffic mix (none if a class is invalid), whose classes give the speeds."""
+    mix = classes is not None
+    if mix and "speed_kmh" in t:
         ck.error("run.speed_kmh", f"run.speed_kmh = {show(t['speed_kmh'])}: with [[traffic]] classes each class "
                                   "has its own speed (traffic[i].speed_kmh); remove run.speed_kmh")
-    r = ck.check(RUN, {k: v for k, v in t.items() if classes is None or k != "speed_kmh"}, "run")
+    r = ck.check(RUN, {k: v for k, v in t.items() if not mix or k != "speed_kmh"}, "run")
     vals = dump(r) if r is not None else {}
-    if classes is not None:
+    if mix:
         vals["speed_kmh"] = None
-        speeds = [v for _, _, v in classes]
-        if r is None or not speeds or None in speeds:
-            return None, vals
-        speed = max(speeds)
-        for fld, veh, v in classes:
-            _dt_warnings(ck, r.dt_s, veh, v, f"{fld}: ")
-    else:
-        if r is None:
-            return None, vals
-        speed = r.speed_kmh
-        if vehicle is not None:
-            _dt_warnings(ck, r.dt_s, vehicle, speed)
+    if r is None or mix and not classes:
+        return None, vals
+    runs = [(f"{c.field}: ", c.vehicle, c.speed * 3.6) for c in classes] if mix else [("", vehicle, r.speed_kmh)]
+    for where, veh, speed in runs:
+        if veh is not None:
+            _dt_warnings(ck, r.dt_s, veh, speed, where)
     days = None if r.days == "measurements" else tuple(r.days) if isinstance(r.days, list) else r.days
-    return si(r, speed=to_si(speed, "km/h"), days=days), vals
+    return si(r, speed=to_si(max(v for _, _, v in runs), "km/h"), days=days), vals
 
 
 def _s_given(unit, lo, hi):
@@ -1288,9 +1278,7 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
             ck.error("vehicle", "[vehicle] with [[traffic]] classes: each class names its own vehicle "
                                 "(traffic[i].vehicle or traffic[i].cars); remove the [vehicle] table")
         vehicle = veh_v = None
-        run, run_v = _run(ck, ck.table(doc, "run"), None, [
-            (c.field, c.vehicle, c.speed * 3.6) for c in classes] if len(classes) == len(doc["traffic"]) else [
-            (f"traffic[{i}]", None, None) for i in range(max(len(doc["traffic"]), 1))])
+        run, run_v = _run(ck, ck.table(doc, "run"), None, classes if len(classes) == len(doc["traffic"]) else ())
     else:
         vehicle, veh_v = _component(ck, ck.table(doc, "vehicle"), "vehicle", "vehicle", "locomotive")
         run, run_v = _run(ck, ck.table(doc, "run"), vehicle)
@@ -1347,14 +1335,14 @@ def _track(ck: _Checker, t):
     tr = ck.check(TRACK, t, "track")
     if tr is None:
         return None, None, None, (None, None), {}
-    v = dump(tr)
-    vals = {k: v[k] for k in ("support_damping_kNs_per_m", "supports")}
-    return tr.support_damping_kNs_per_m, tr.supports, _assumed_stiffness(ck, t, tr, v, vals), \
-        _two_layer(ck, t, tr, v, vals), vals
+    assumed, layers = _assumed_stiffness(ck, t, tr), _two_layer(ck, t, tr)
+    keys = {"support_damping_kNs_per_m", "supports", *(_ASSUMED if assumed else ()), *(_TWO_LAYER if layers[0] else ())}
+    return tr.support_damping_kNs_per_m, tr.supports, assumed, layers, {
+        k: v for k, v in dump(tr).items() if k in keys and v is not None}
 
 
-def _assumed_stiffness(ck: _Checker, t, tr, v, vals):
-    """The ``[track] assumed_*`` keys: an AssumedStiffness or None; their values into ``vals``."""
+def _assumed_stiffness(ck: _Checker, t, tr):
+    """The ``[track] assumed_*`` keys: an AssumedStiffness or None."""
     from .initialisation import AssumedStiffness
     given = [k for k in _ASSUMED if k in t]
     if not given:
@@ -1372,13 +1360,12 @@ def _assumed_stiffness(ck: _Checker, t, tr, v, vals):
     if tr.supports == "tensionless":
         ck.error("track.supports", "track.supports = 'tensionless' with an assumed stiffness: without a deflection "
                                    "run a gap under a sleeper cannot be told from a soft support; use 'linear'")
-    vals.update({key: v[key] for key in _ASSUMED if v[key] is not None})
     return AssumedStiffness(stiffness=None if k is None else to_si(k, "kN/mm"),
                             deflection=None if w is None else to_si(w, "mm"), cov=tr.assumed_stiffness_cov,
                             correlation_length=tr.assumed_stiffness_correlation_length_m)
 
 
-def _two_layer(ck: _Checker, t, tr, v, vals):
+def _two_layer(ck: _Checker, t, tr):
     """``[track] model``: "single-layer" (the paper's, default) or "two-layer", with the rail pad,
     the mass per rail seat (half a sleeper) and ``[track.usp]``. Defaults: railFE's B70
     (:meth:`railvti.sleeper.TwoLayer.railfe_b70`)."""
@@ -1390,7 +1377,6 @@ def _two_layer(ck: _Checker, t, tr, v, vals):
         return None, None
     u = tr.usp
     usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
-    vals.update({k: v[k] for k in _TWO_LAYER if v[k] is not None})
     layers = si(tr)
     return TwoLayer(layers.pad_stiffness, layers.pad_damping, layers.sleeper_mass), usp
 
@@ -1529,17 +1515,6 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
                              recording_columns=columns))
     values.append({"name": name, "spacing_m": s.spacing_m, "interpolate_gaps": s.interpolate_gaps,
                    "recordings": [{"file": f, **({"date": w} if w is not None else {"day": d})} for d, f, w in recs]})
-
-
-def _deflection_problems(cfg: StudyConfig, sec, i: int, where: str) -> list:
-    """A section without a deflection column needs ``[track] assumed_*``."""
-    if sec.deflection is not None or cfg.assumed_stiffness is not None:
-        return []
-    return [(f"section[{i}].file", f"{where}: the measurements have no 'deflection_mm' column, so the support "
-             "stiffness is unknown; give [track] assumed_stiffness_kN_per_mm (1-2000 kN/mm) or "
-             "assumed_deflection_mm (0.01-50 mm under the measurement load), optionally assumed_stiffness_cov")]
-
-
 
 
 # --------------------------------------------------------------------------- entry points
