@@ -4,9 +4,10 @@ Every table is declared once, below, with :mod:`railvti._schema`: each field's t
 range, choices, default and description (the settlement laws' from
 :data:`railvti.settlement.LAWS`). From the declarations come the messages (the field as its TOML
 path, the value, what is allowed), the normalised values of :meth:`StudyConfig.to_toml`, the
-example config (``railvti init-config``, :data:`EXAMPLE_TOML`) and the one conversion to SI
-(:func:`railvti._schema.si`): the config objects hold SI values only. The functions of this
-module add the rules between fields. Relative paths are relative to the config file's folder.
+example config (``railvti init-config``, :data:`EXAMPLE_TOML`: its prose in a template, its keys
+from the declarations) and the one conversion to SI (:func:`railvti._schema.si`): the config
+objects hold SI values only. The functions of this module add the rules between fields. Relative
+paths are relative to the config file's folder.
 
 A traffic mix (``[[traffic]]``, :class:`railvti.TrafficMix`) replaces ``[vehicle]``,
 ``run.speed_kmh`` and ``[traffic]``: rail variants run the whole mix, vehicle variants are
