@@ -94,6 +94,29 @@ def test_the_example_comments_are_the_declared_descriptions():
             assert m.group(1) in current.model_fields, (head, x)
 
 
+def test_the_example_templates_values_are_valid_for_the_declared_tables():
+    # the templates (railvti/templates/example_*.toml.j2) hold the prose; every key they set or show
+    # is a declared field (else rendering fails), and its value, shown or commented out, passes the
+    # table's declared checks (the rules between fields are the config's, checked by loading it)
+    for name in ("example_study", "example_recording"):
+        shown = {}
+
+        def record(model, given, commented=(), notes=(), own=False):
+            for key, v in {**dict(given), **dict(commented)}.items():
+                if key in model.model_fields:
+                    shown.setdefault(model, {})[key] = v
+            return []
+
+        c._example(name, record)
+        assert len(shown) >= 10
+        for model, values in shown.items():
+            problems, warnings = [], []
+            validate(model, values, model.__name__, problems, warnings)
+            assert [p for p in problems if "is required" not in p[1]] == [], (name, model.__name__, problems)
+    with pytest.raises(KeyError, match="'speed' is not a field of the declared table 'run'"):
+        c.example_lines(c.RUN, {"speed": 100.0})
+
+
 def test_contact_period_is_that_of_the_linearised_hertz_spring():
     # independent: the slope of P = (delta / G)^1.5 at the static load by a central difference
     v = rv.Vehicle.locomotive()

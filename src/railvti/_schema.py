@@ -340,6 +340,8 @@ def example_lines(model, given: dict, commented: dict = (), notes: dict = (), ow
     out = []
     for keys, lead in ((given, ""), (commented, "# ")):
         for key, v in dict(keys).items():
+            if key not in model.model_fields and key not in dict(notes):
+                raise KeyError(f"the example's {key!r} is not a field of the declared table {model.__name__!r}")
             line = f"{lead}{key}" + ("" if v is None else f" = {toml_value(v)}")
             note = dict(notes).get(key, describe(model, key) if key in model.model_fields and not own else "")
             if not note:

@@ -1631,19 +1631,21 @@ def _drop_none(v):
 
 
 # --------------------------------------------------------------------------- example
-def _example(name: str) -> str:
+#: the declared tables that the example templates name
+_EXAMPLE_TABLES = {**_TABLES, "settlement": _LAW_TABLES["linear_hettler"], "variants": VARIANTS, "welds": WELDS,
+                   "traffic_class": TRAFFIC_CLASS, "recording_section": RECORDING_SECTION}
+
+
+def _example(name: str, lines=example_lines) -> str:
     """The example config of the template ``railvti/templates/<name>.toml.j2`` as a ``str.format``
     template (``@key@`` a placeholder): the template holds the prose, and each ``E(table,
     given, commented, notes)`` there writes a table's keys with the example's values and the
-    declared descriptions as comments (:func:`railvti._schema.example_lines`)."""
+    declared descriptions as comments (``lines``: :func:`railvti._schema.example_lines`)."""
     import jinja2
-    tables = {**_TABLES, "settlement": _LAW_TABLES["linear_hettler"], "variants": VARIANTS, "welds": WELDS,
-              "traffic_class": TRAFFIC_CLASS, "recording_section": RECORDING_SECTION}
     env = jinja2.Environment(loader=jinja2.PackageLoader("railvti", "templates"), keep_trailing_newline=True,
                              undefined=jinja2.StrictUndefined)
-    text = env.get_template(f"{name}.toml.j2").render(
-        E=lambda t, given, commented=(), notes=(), own=False: "\n".join(example_lines(tables[t], given, commented,
-                                                                                      notes, own)))
+    text = env.get_template(f"{name}.toml.j2").render(E=lambda t, given, commented=(), notes=(), own=False: "\n".join(
+        lines(_EXAMPLE_TABLES[t], given, commented, notes, own)))
     return re.sub(r"@(\w+)@", r"{\1}", text.replace("{", "{{").replace("}", "}}"))
 
 
