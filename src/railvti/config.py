@@ -476,13 +476,19 @@ def _speed_kmh(v):
     return x
 
 
-def _days(v):
-    if isinstance(v, str):
-        if v != "measurements":
-            raise Refused("must be 'measurements', a horizon in days (> 0 and <= 36500 d) or a list of increasing days")
-        return v
-    if not isinstance(v, list):
-        return _bounded(v, "days", 0.0, 36500.0)
+def _word_or_number(words: tuple, unit: str, hi: float, text: str, lists=None):
+    """A field that is one of the texts ``words`` (``text``: what is allowed, for another text),
+    a number in ``unit`` > 0 and <= ``hi``, or a list checked by ``lists``."""
+    def check(v):
+        if isinstance(v, str):
+            if v not in words:
+                raise Refused(text + hint(v, words))
+            return v
+        return lists(v) if lists is not None and isinstance(v, list) else _bounded(v, unit, 0.0, hi)
+    return check
+
+
+def _day_list(v):
     bad = [d for d in v if finite(d) is None or not 0 <= d <= 36500]
     if not v or bad:
         raise Refused("a list of days must hold numbers >= 0 and <= 36500 d"
@@ -491,15 +497,6 @@ def _days(v):
     if dd[-1] <= 0:
         raise Refused("needs a day > 0 d")
     return dd
-
-
-def _updates(v):
-    if isinstance(v, str):
-        if v not in ("days", "auto"):
-            raise Refused("allowed 'days' (one update per output interval), 'auto' (adaptive, bounded by "
-                          "max_increment_mm) or a number of days (> 0 and <= 3650 d)" + hint(v, ["days", "auto"]))
-        return v
-    return _bounded(v, "days", 0.0, 3650.0)
 
 
 def _smoothing(v):
@@ -659,9 +656,13 @@ RUN = table(
                             doc="vehicle speed [km/h] (5-500)", unit="km/h"),
     dt_s=number(1e-4, "s", 1e-6, 1e-2, lo_incl=True, doc="time step of a pass [s]; must resolve the wheel-rail "
                                                          "contact (about 3e-4 s or less)"),
-    days=custom("measurements", _days, "'measurements', a horizon in days or a list of days",
+    days=custom("measurements", _word_or_number(("measurements",), "days", 36500.0, (
+        "must be 'measurements', a horizon in days (> 0 and <= 36500 d) or a list of increasing days"), _day_list),
+                "'measurements', a horizon in days or a list of days",
                 doc="output days: \"measurements\", a horizon (e.g. 350) or a list [0, 100, 350]"),
-    updates=custom("days", _updates, "'days', 'auto' or a number of days",
+    updates=custom("days", _word_or_number(("days", "auto"), "days", 3650.0, (
+        "allowed 'days' (one update per output interval), 'auto' (adaptive, bounded by max_increment_mm) or a "
+        "number of days (> 0 and <= 3650 d)")), "'days', 'auto' or a number of days",
                    doc="\"days\": one settlement update per output interval (the paper's way); \"auto\": adaptive, "
                        "at most max_increment_mm per update; or a number of days"),
     max_increment_mm=quantity("max_increment", "mm", 0.05,
@@ -1057,23 +1058,14 @@ def _run(ck: _Checker, t, vehicle, classes=None):
     return si(r, speed=to_si(max(v for _, _, v in runs), "km/h"), days=days), vals
 
 
-def _s_given(unit, lo, hi):
-    def check(v):
-        if isinstance(v, str):
-            if v != "calibrate":
-                raise Refused(f"must be 'calibrate' or a number in {unit} ({range_text(lo, hi, unit)}; typical "
-                              "1e-9 to 5e-9)")
-            return v
-        return _bounded(v, unit, lo, hi)
-    return check
-
-
 def _law_table(spec):
     """The declared ``[settlement]`` table of a law of :data:`railvti.settlement.LAWS`."""
     fields = {p.key: p.field() for p in spec.parameters}
     if spec.name == "linear_hettler":
         s = fields["s"][1].json_schema_extra
-        fields["s"] = custom("calibrate", _s_given(s["unit"], 0.0, 1e-6), "'calibrate' or " + s["what"],
+        fields["s"] = custom("calibrate", _word_or_number(("calibrate",), s["unit"], 1e-6, (
+            f"must be 'calibrate' or a number in {s['unit']} ({range_text(0.0, 1e-6, s['unit'])}; typical 1e-9 to "
+            "5e-9)")), "'calibrate' or " + s["what"],
                              doc=f"[{s['unit']}], e.g. 4e-9, or \"calibrate\" on the geometry runs")
         fields["method"] = choice("synchronised", {"synchronised": "sleeper by sleeper", "sigma": "the paper's"},
                                   normalise=lambda m: "synchronised" if _choice_key(m) == "synchronized" else m,
