@@ -820,7 +820,6 @@ class _Checker:
             self.error(fld, f"{shown or fld} = {file!r}: file not found ({path})")
         return path
 
-
     def table(self, doc: dict, name: str) -> dict:
         t = doc.get(name, {})
         if not isinstance(t, dict):
@@ -1329,9 +1328,9 @@ def _track(ck: _Checker, t):
     if tr is None:
         return None, None, None, (None, None), {}
     assumed, layers = _assumed_stiffness(ck, t, tr), _two_layer(ck, t, tr)
-    keys = {"support_damping_kNs_per_m", "supports", *(_ASSUMED if assumed else ()), *(_TWO_LAYER if layers[0] else ())}
+    used = [*(_ASSUMED if assumed is not None else ()), *(_TWO_LAYER if layers[0] is not None else ())]
     return tr.support_damping_kNs_per_m, tr.supports, assumed, layers, {
-        k: v for k, v in dump(tr).items() if k in keys and v is not None}
+        k: v for k, v in dump(tr).items() if k in ("support_damping_kNs_per_m", "supports", *used) and v is not None}
 
 
 def _assumed_stiffness(ck: _Checker, t, tr):
