@@ -4,9 +4,10 @@ Every table is declared once, below, with :mod:`railvti._schema`: each field's t
 range, choices, default and description (the settlement laws' from
 :data:`railvti.settlement.LAWS`). From the declarations come the messages (the field as its TOML
 path, the value, what is allowed), the normalised values of :meth:`StudyConfig.to_toml`, the
-example config (``railvti init-config``, :data:`EXAMPLE_TOML`) and the one conversion to SI
-(:func:`railvti._schema.si`): the config objects hold SI values only. The functions of this
-module add the rules between fields. Relative paths are relative to the config file's folder.
+example config (``railvti init-config``, :data:`EXAMPLE_TOML`: its prose in a template, its keys
+from the declarations) and the one conversion to SI (:func:`railvti._schema.si`): the config
+objects hold SI values only. The functions of this module add the rules between fields. Relative
+paths are relative to the config file's folder.
 
 A traffic mix (``[[traffic]]``, :class:`railvti.TrafficMix`) replaces ``[vehicle]``,
 ``run.speed_kmh`` and ``[traffic]``: rail variants run the whole mix, vehicle variants are
@@ -19,7 +20,6 @@ pipeline, :func:`railvti.runner.section_result`, which builds every track and ru
 """
 from __future__ import annotations
 
-import difflib
 import math
 import re
 import tomllib
@@ -30,8 +30,9 @@ import numpy as np
 import tomli_w
 
 from ._plausible import CONFIG_SPEED_KMH, SPEED_RANGE_TEXT
-from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, describe, dump, example_lines, finite, flag, hint,
-                      meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, validate)
+from ._schema import (REQUIRED, SI, UNITS, Refused, choice, custom, dump, example_lines, finite, flag, hint,
+                      meta, number, number_fields, quantity, range_text, show, si, sub, table, text, to_si, unknown,
+                      validate)
 from ._store import atomic_write
 from .contact import shortest_contact_period
 from .initialisation import ASSUMED_STIFFNESS_MAX_COV
@@ -340,8 +341,16 @@ class StudyConfig:
                                  f"{n * sec.spacing:.4g} m long, shorter than one sub-section, so its forecast "
                                  "has no sub-section to judge against the limits; give a sub-section length "
                                  "within the section"))
-            problems += _axle_spacing_problems(self, sec, where)
-            problems += _deflection_problems(self, sec, i, where)
+            for c in self.traffic_classes:  # the first axles closer than a sleeper bay (each axle one load cycle)
+                for d, fld, what in [a for a in c.axle_distances() if a[0] < sec.spacing][:1]:
+                    problems.append((fld, f"{fld}: {what} is {d:.4g} m, shorter than the sleeper bay of {where} "
+                                          f"({sec.spacing:g} m); neighbouring axles must be at least one sleeper "
+                                          "spacing apart"))
+            if sec.deflection is None and self.assumed_stiffness is None:
+                problems.append((f"section[{i}].file", f"{where}: the measurements have no 'deflection_mm' column, so "
+                                 "the support stiffness is unknown; give [track] assumed_stiffness_kN_per_mm (1-2000 "
+                                 "kN/mm) or assumed_deflection_mm (0.01-50 mm under the measurement load), optionally "
+                                 "assumed_stiffness_cov"))
             sections.append(sec)
         if problems:
             raise ConfigError(self.source, problems)
@@ -381,19 +390,6 @@ class StudyConfig:
         if problems:
             raise ConfigError(self.source, problems)
         return out
-
-
-def _axle_spacing_problems(cfg: StudyConfig, sec, where: str) -> list:
-    """Neighbouring axles of a traffic class closer than the section's sleeper bay: the pass
-    needs them at least one sleeper spacing apart (each axle its own load cycle)."""
-    out = []
-    for c in cfg.traffic_classes:
-        for d, fld, what in c.axle_distances():
-            if d < sec.spacing:
-                out.append((fld, f"{fld}: {what} is {d:.4g} m, shorter than the sleeper bay of {where} "
-                                 f"({sec.spacing:g} m); neighbouring axles must be at least one sleeper spacing apart"))
-                break
-    return out
 
 
 def slugify(name: str) -> str:
@@ -480,13 +476,19 @@ def _speed_kmh(v):
     return x
 
 
-def _days(v):
-    if isinstance(v, str):
-        if v != "measurements":
-            raise Refused("must be 'measurements', a horizon in days (> 0 and <= 36500 d) or a list of increasing days")
-        return v
-    if not isinstance(v, list):
-        return _bounded(v, "days", 0.0, 36500.0)
+def _word_or_number(words: tuple, unit: str, hi: float, text: str, lists=None):
+    """A field that is one of the texts ``words`` (``text``: what is allowed, for another text),
+    a number in ``unit`` > 0 and <= ``hi``, or a list checked by ``lists``."""
+    def check(v):
+        if isinstance(v, str):
+            if v not in words:
+                raise Refused(text + hint(v, words))
+            return v
+        return lists(v) if lists is not None and isinstance(v, list) else _bounded(v, unit, 0.0, hi)
+    return check
+
+
+def _day_list(v):
     bad = [d for d in v if finite(d) is None or not 0 <= d <= 36500]
     if not v or bad:
         raise Refused("a list of days must hold numbers >= 0 and <= 36500 d"
@@ -495,15 +497,6 @@ def _days(v):
     if dd[-1] <= 0:
         raise Refused("needs a day > 0 d")
     return dd
-
-
-def _updates(v):
-    if isinstance(v, str):
-        if v not in ("days", "auto"):
-            raise Refused("allowed 'days' (one update per output interval), 'auto' (adaptive, bounded by "
-                          "max_increment_mm) or a number of days (> 0 and <= 3650 d)" + hint(v, ["days", "auto"]))
-        return v
-    return _bounded(v, "days", 0.0, 3650.0)
 
 
 def _smoothing(v):
@@ -663,9 +656,13 @@ RUN = table(
                             doc="vehicle speed [km/h] (5-500)", unit="km/h"),
     dt_s=number(1e-4, "s", 1e-6, 1e-2, lo_incl=True, doc="time step of a pass [s]; must resolve the wheel-rail "
                                                          "contact (about 3e-4 s or less)"),
-    days=custom("measurements", _days, "'measurements', a horizon in days or a list of days",
+    days=custom("measurements", _word_or_number(("measurements",), "days", 36500.0, (
+        "must be 'measurements', a horizon in days (> 0 and <= 36500 d) or a list of increasing days"), _day_list),
+                "'measurements', a horizon in days or a list of days",
                 doc="output days: \"measurements\", a horizon (e.g. 350) or a list [0, 100, 350]"),
-    updates=custom("days", _updates, "'days', 'auto' or a number of days",
+    updates=custom("days", _word_or_number(("days", "auto"), "days", 3650.0, (
+        "allowed 'days' (one update per output interval), 'auto' (adaptive, bounded by max_increment_mm) or a "
+        "number of days (> 0 and <= 3650 d)")), "'days', 'auto' or a number of days",
                    doc="\"days\": one settlement update per output interval (the paper's way); \"auto\": adaptive, "
                        "at most max_increment_mm per update; or a number of days"),
     max_increment_mm=quantity("max_increment", "mm", 0.05,
@@ -822,14 +819,6 @@ class _Checker:
         if not _is_file(path):
             self.error(fld, f"{shown or fld} = {file!r}: file not found ({path})")
         return path
-
-    def unknown(self, table: dict, prefix: str, allowed, what="key"):
-        for key in table:
-            if key not in allowed:
-                close = difflib.get_close_matches(str(key), list(allowed), n=1, cutoff=0.5)
-                name = f"{prefix}.{key}" if prefix else str(key)
-                self.error(name, f"{name}: unknown {what}" + (f"; did you mean {close[0]!r}?" if close else "")
-                           + f" (allowed: {', '.join(allowed)})")
 
     def table(self, doc: dict, name: str) -> dict:
         t = doc.get(name, {})
@@ -994,10 +983,10 @@ _UNIQUE_SECTION = "section names must be unique (also {})"
 def _sections(ck: _Checker, doc, base_dir: Path, columns):
     raw = doc.get(SECTION_TABLE)
     if raw is None:
-        close = difflib.get_close_matches(SECTION_TABLE, [k for k in doc if k not in _TABLES], n=1, cutoff=0.6)
+        close = hint(SECTION_TABLE, [k for k in doc if k not in _TABLES], 0.6)
         ck.error("section", "no [[section]] given: a study needs at least one section with its measurement "
                             "file ([[section]] name = \"...\" file = \"....csv\")"
-                 + (f"; did you mean [[section]] instead of {close[0]!r}?" if close else ""))
+                 + close.replace("did you mean", "did you mean [[section]] instead of"))
         return (), []
     if isinstance(raw, dict):
         raw = [raw]
@@ -1049,39 +1038,23 @@ def _dt_warnings(ck: _Checker, dt, vehicle, speed, where: str = ""):
 
 def _run(ck: _Checker, t, vehicle, classes=None):
     """``[run]``; ``vehicle`` the study's (checks of the time step), or ``classes``: the
-    ``(field, vehicle, speed [km/h])`` of a traffic mix, whose classes give the speeds."""
-    if classes is not None and "speed_kmh" in t:
+    TrafficClassConfig of a traffic mix (none if a class is invalid), whose classes give the speeds."""
+    mix = classes is not None
+    if mix and "speed_kmh" in t:
         ck.error("run.speed_kmh", f"run.speed_kmh = {show(t['speed_kmh'])}: with [[traffic]] classes each class "
                                   "has its own speed (traffic[i].speed_kmh); remove run.speed_kmh")
-    r = ck.check(RUN, {k: v for k, v in t.items() if classes is None or k != "speed_kmh"}, "run")
+    r = ck.check(RUN, {k: v for k, v in t.items() if not mix or k != "speed_kmh"}, "run")
     vals = dump(r) if r is not None else {}
-    if classes is not None:
+    if mix:
         vals["speed_kmh"] = None
-        speeds = [v for _, _, v in classes]
-        if r is None or not speeds or None in speeds:
-            return None, vals
-        speed = max(speeds)
-        for fld, veh, v in classes:
-            _dt_warnings(ck, r.dt_s, veh, v, f"{fld}: ")
-    else:
-        if r is None:
-            return None, vals
-        speed = r.speed_kmh
-        if vehicle is not None:
-            _dt_warnings(ck, r.dt_s, vehicle, speed)
+    if r is None or mix and not classes:
+        return None, vals
+    runs = [(f"{c.field}: ", c.vehicle, c.speed * 3.6) for c in classes] if mix else [("", vehicle, r.speed_kmh)]
+    for where, veh, speed in runs:
+        if veh is not None:
+            _dt_warnings(ck, r.dt_s, veh, speed, where)
     days = None if r.days == "measurements" else tuple(r.days) if isinstance(r.days, list) else r.days
-    return si(r, speed=to_si(speed, "km/h"), days=days), vals
-
-
-def _s_given(unit, lo, hi):
-    def check(v):
-        if isinstance(v, str):
-            if v != "calibrate":
-                raise Refused(f"must be 'calibrate' or a number in {unit} ({range_text(lo, hi, unit)}; typical "
-                              "1e-9 to 5e-9)")
-            return v
-        return _bounded(v, unit, lo, hi)
-    return check
+    return si(r, speed=to_si(max(v for _, _, v in runs), "km/h"), days=days), vals
 
 
 def _law_table(spec):
@@ -1089,7 +1062,9 @@ def _law_table(spec):
     fields = {p.key: p.field() for p in spec.parameters}
     if spec.name == "linear_hettler":
         s = fields["s"][1].json_schema_extra
-        fields["s"] = custom("calibrate", _s_given(s["unit"], 0.0, 1e-6), "'calibrate' or " + s["what"],
+        fields["s"] = custom("calibrate", _word_or_number(("calibrate",), s["unit"], 1e-6, (
+            f"must be 'calibrate' or a number in {s['unit']} ({range_text(0.0, 1e-6, s['unit'])}; typical 1e-9 to "
+            "5e-9)")), "'calibrate' or " + s["what"],
                              doc=f"[{s['unit']}], e.g. 4e-9, or \"calibrate\" on the geometry runs")
         fields["method"] = choice("synchronised", {"synchronised": "sleeper by sleeper", "sigma": "the paper's"},
                                   normalise=lambda m: "synchronised" if _choice_key(m) == "synchronized" else m,
@@ -1111,11 +1086,9 @@ def _settlement(ck: _Checker, t):
     law = laws[_choice_key(law)]
     model = _LAW_TABLES[law]
     spec = [k for k in model.model_fields if k != "law"]
-    for key in t:
-        if key not in model.model_fields:
-            close = difflib.get_close_matches(str(key), spec, n=1, cutoff=0.5)
-            ck.error(f"settlement.{key}", f"settlement.{key}: not a parameter of law {law!r}"
-                     + (f"; did you mean {close[0]!r}?" if close else "") + f" (its parameters: {', '.join(spec)})")
+    for key in [k for k in t if k not in model.model_fields]:
+        ck.error(f"settlement.{key}", unknown(f"settlement.{key}", key, spec, f"not a parameter of law {law!r}",
+                                              "its parameters"))
     st = ck.check(model, {k: v for k, v in t.items() if k in model.model_fields and k != "law"}, "settlement")
     if st is None:
         return None, {"law": law}
@@ -1262,7 +1235,8 @@ def _memory_sections(ck: _Checker, doc, data):
 
 def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
     ck = _Checker()
-    ck.unknown(doc, "", list(_TABLES), what="table")
+    for key in [k for k in doc if k not in _TABLES]:
+        ck.error(key, unknown(key, key, list(_TABLES), "unknown table"))
     study = ck.check(STUDY, ck.table(doc, "study"), "study")
     raw_meas = ck.table(doc, "measurement")
     meas = ck.check(MEASUREMENT, raw_meas, "measurement")
@@ -1296,9 +1270,7 @@ def _validate(doc: dict, base_dir: Path, source: str, data=None) -> StudyConfig:
             ck.error("vehicle", "[vehicle] with [[traffic]] classes: each class names its own vehicle "
                                 "(traffic[i].vehicle or traffic[i].cars); remove the [vehicle] table")
         vehicle = veh_v = None
-        run, run_v = _run(ck, ck.table(doc, "run"), None, [
-            (c.field, c.vehicle, c.speed * 3.6) for c in classes] if len(classes) == len(doc["traffic"]) else [
-            (f"traffic[{i}]", None, None) for i in range(max(len(doc["traffic"]), 1))])
+        run, run_v = _run(ck, ck.table(doc, "run"), None, classes if len(classes) == len(doc["traffic"]) else ())
     else:
         vehicle, veh_v = _component(ck, ck.table(doc, "vehicle"), "vehicle", "vehicle", "locomotive")
         run, run_v = _run(ck, ck.table(doc, "run"), vehicle)
@@ -1355,14 +1327,14 @@ def _track(ck: _Checker, t):
     tr = ck.check(TRACK, t, "track")
     if tr is None:
         return None, None, None, (None, None), {}
-    v = dump(tr)
-    vals = {k: v[k] for k in ("support_damping_kNs_per_m", "supports")}
-    return tr.support_damping_kNs_per_m, tr.supports, _assumed_stiffness(ck, t, tr, v, vals), \
-        _two_layer(ck, t, tr, v, vals), vals
+    assumed, layers = _assumed_stiffness(ck, t, tr), _two_layer(ck, t, tr)
+    used = [*(_ASSUMED if assumed is not None else ()), *(_TWO_LAYER if layers[0] is not None else ())]
+    return tr.support_damping_kNs_per_m, tr.supports, assumed, layers, {
+        k: v for k, v in dump(tr).items() if k in ("support_damping_kNs_per_m", "supports", *used) and v is not None}
 
 
-def _assumed_stiffness(ck: _Checker, t, tr, v, vals):
-    """The ``[track] assumed_*`` keys: an AssumedStiffness or None; their values into ``vals``."""
+def _assumed_stiffness(ck: _Checker, t, tr):
+    """The ``[track] assumed_*`` keys: an AssumedStiffness or None."""
     from .initialisation import AssumedStiffness
     given = [k for k in _ASSUMED if k in t]
     if not given:
@@ -1380,13 +1352,12 @@ def _assumed_stiffness(ck: _Checker, t, tr, v, vals):
     if tr.supports == "tensionless":
         ck.error("track.supports", "track.supports = 'tensionless' with an assumed stiffness: without a deflection "
                                    "run a gap under a sleeper cannot be told from a soft support; use 'linear'")
-    vals.update({key: v[key] for key in _ASSUMED if v[key] is not None})
     return AssumedStiffness(stiffness=None if k is None else to_si(k, "kN/mm"),
                             deflection=None if w is None else to_si(w, "mm"), cov=tr.assumed_stiffness_cov,
                             correlation_length=tr.assumed_stiffness_correlation_length_m)
 
 
-def _two_layer(ck: _Checker, t, tr, v, vals):
+def _two_layer(ck: _Checker, t, tr):
     """``[track] model``: "single-layer" (the paper's, default) or "two-layer", with the rail pad,
     the mass per rail seat (half a sleeper) and ``[track.usp]``. Defaults: railFE's B70
     (:meth:`railvti.sleeper.TwoLayer.railfe_b70`)."""
@@ -1398,7 +1369,6 @@ def _two_layer(ck: _Checker, t, tr, v, vals):
         return None, None
     u = tr.usp
     usp = None if u is None else usp_stiffness(u.bedding_modulus_N_per_mm3, u.bearing_area_m2)
-    vals.update({k: v[k] for k in _TWO_LAYER if v[k] is not None})
     layers = si(tr)
     return TwoLayer(layers.pad_stiffness, layers.pad_damping, layers.sleeper_mass), usp
 
@@ -1539,17 +1509,6 @@ def _recording_section(ck: _Checker, t, p, columns, base_dir: Path, names: dict,
                    "recordings": [{"file": f, **({"date": w} if w is not None else {"day": d})} for d, f, w in recs]})
 
 
-def _deflection_problems(cfg: StudyConfig, sec, i: int, where: str) -> list:
-    """A section without a deflection column needs ``[track] assumed_*``."""
-    if sec.deflection is not None or cfg.assumed_stiffness is not None:
-        return []
-    return [(f"section[{i}].file", f"{where}: the measurements have no 'deflection_mm' column, so the support "
-             "stiffness is unknown; give [track] assumed_stiffness_kN_per_mm (1-2000 kN/mm) or "
-             "assumed_deflection_mm (0.01-50 mm under the measurement load), optionally assumed_stiffness_cov")]
-
-
-
-
 # --------------------------------------------------------------------------- entry points
 def loads(text: str, base_dir=".", source: str = "<string>") -> StudyConfig:
     """Validate a study config given as TOML text; relative paths are taken from ``base_dir``."""
@@ -1663,101 +1622,25 @@ def _drop_none(v):
 
 
 # --------------------------------------------------------------------------- example
-def _c(*lines) -> list:
-    return [f"# {x}".rstrip() for x in lines]
+#: the declared tables that the example templates name
+_EXAMPLE_TABLES = {**_TABLES, "settlement": _LAW_TABLES["linear_hettler"], "variants": VARIANTS, "welds": WELDS,
+                   "traffic_class": TRAFFIC_CLASS, "recording_section": RECORDING_SECTION}
 
 
-def _template(blocks) -> str:
-    """A ``str.format`` template of the example blocks (lists of lines); ``@key@`` a placeholder."""
-    text = "\n".join(line for b in blocks for line in b) + "\n"
+def _example(name: str, lines=example_lines) -> str:
+    """The example config of the template ``railvti/templates/<name>.toml.j2`` as a ``str.format``
+    template (``@key@`` a placeholder): the template holds the prose, and each ``E(table,
+    given, commented, notes)`` there writes a table's keys with the example's values and the
+    declared descriptions as comments (``lines``: :func:`railvti._schema.example_lines`)."""
+    import jinja2
+    env = jinja2.Environment(loader=jinja2.PackageLoader("railvti", "templates"), keep_trailing_newline=True,
+                             undefined=jinja2.StrictUndefined)
+    text = env.get_template(f"{name}.toml.j2").render(E=lambda t, given, commented=(), notes=(), own=False: "\n".join(
+        lines(_EXAMPLE_TABLES[t], given, commented, notes, own)))
     return re.sub(r"@(\w+)@", r"{\1}", text.replace("{", "{{").replace("}", "}}"))
 
 
-def _paper_example() -> str:
-    """:data:`EXAMPLE_TOML`: the declared tables with the example's values and the fields' descriptions."""
-    E = example_lines
-    law = _LAW_TABLES["linear_hettler"]
-    return _template([
-        _c("railvti study configuration (TOML). Run it with:   railvti run @config_name@",
-           "Units are in the key names; relative paths are relative to this file's folder.",
-           "Rerunning the same command after an interruption resumes where the run stopped."),
-        ["", "[study]"], E(STUDY, {"name": "example study", "description": (
-            "The bundled SYNTHETIC example data: two sections, with and without under-sleeper pads")}),
-        [""], _c("One [[section]] per measured section. The file has the columns",
-                 "  position_m, deflection_mm, geometry_day000_mm, geometry_day021_mm, ...",
-                 "(one geometry column per recording-car run; the first run initialises the track).",
-                 "CSV always works; .parquet and .xlsx/.ods need the optional packages pyarrow / openpyxl / odfpy.",
-                 "Instead of geometry columns, one file per run:  geometry_files = { \"0\" = \"run0.csv\", \"21\" = "
-                 "\"run21.csv\" }", "(each with the columns position_m, geometry_mm)."),
-        ["[[section]]"], E(SECTION, {"name": "usp", "file": "@usp@"}, {"spacing_m": 0.6, "interpolate_gaps": False}),
-        _c("The short-wave rail irregularity of this section (0.1-3 m waves, welds): a separate measurement",
-           "(axle-box acceleration or a rail straightness trolley; the recording car's D1 filter removes it).",
-           "Columns position_m (the chainage of the section's file), rail_irregularity_mm (positive up); it",
-           "must cover the wheel range of a pass: 30 m before the first sleeper to 6 m after the last.",
-           "(Also as a table [section.rail_irregularity] below [[section]], with the keys of [rail_irregularity].)"),
-        E(SECTION, {"rail_irregularity": {"file": "@usp_irr@"}}),
-        ["", "[[section]]"], E(SECTION, {"name": "no_usp", "file": "@no_usp@",
-                                         "rail_irregularity": {"file": "@no_usp_irr@"}}),
-        [""], _c("Instead, one rail irregularity for every section (a section's own table replaces it), generated:",
-                 "[rail_irregularity]"),
-        E(RAIL_IRREGULARITY, {}, {"spectrum": "german", "level": "low", "band_m": [0.1, 3.0], "rms_mm": 0.1,
-                                  "seed": 1}),
-        E(RAIL_IRREGULARITY, {}, {"[[rail_irregularity.welds]]": None}, notes={
-            "[[rail_irregularity.welds]]": "optional, also with a file; repeat for several weld families"}),
-        E(WELDS, {}, {"spacing_m": 60.0, "depth_mm": 0.2, "length_m": 1.0, "kind": "peak"}),
-        ["", "[measurement]"], E(MEASUREMENT, {"load_kN": 103.0, "smoothing_m": 3.0, "geometry_band_m": [3.0, 25.0]},
-                                 {"synchronise": True}),
-        ["", "[track]"], E(TRACK, {"support_damping_kNs_per_m": 50.0, "supports": "linear"}),
-        _c("A section whose file has no deflection_mm column (no deflection run) needs an assumed stiffness,",
-           "which every output then names: one of"),
-        E(TRACK, {}, {"assumed_stiffness_kN_per_mm": 60.0, "assumed_deflection_mm": 0.7, "assumed_stiffness_cov": 0.25,
-                      "assumed_stiffness_correlation_length_m": 3.0}),
-        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}, {"E_Pa": 2.1e11, "I_m4": 3.055e-5, "A_m2": 7.686e-3,
-                                                            "density_kg_m3": 7850.0},
-                          notes={"preset": "\"UIC60\", \"rail_a\" (softer), \"rail_b\" (stiffer); or give values:"}),
-        ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}, {
-            "car_body_mass_kg": 6156.0, "bogie_mass_kg": 3079.75, "wheel_mass_kg": 1264.0, "wheel_radius_m": 0.5},
-            notes={"preset": "\"locomotive\", \"vehicle_a\" (light wheel), \"vehicle_b\" (heavy wheel); or:"}),
-        ["", "[run]"], E(RUN, {"speed_kmh": 100.0, "dt_s": 1e-4, "days": "measurements", "updates": "days",
-                               "max_increment_mm": 0.05, "subsection_length_m": 200.0}),
-        ["", "[traffic]"], E(TRAFFIC, {"mgt_per_day": 0.07, "axle_load_t": 21.0}),
-        [""], _c("A traffic mix instead of the one vehicle: delete [vehicle], run.speed_kmh, [traffic] and",
-                 "variants.vehicles, and give one [[traffic]] table per class. Every settlement update runs one",
-                 "pass of each class on the current track; each axle is one load cycle.", "[[traffic]]"),
-        E(TRAFFIC_CLASS, {}, {"name": "passenger", "cars": ["locomotive_car", "coach", "coach", "coach"],
-                              "gaps_m": [3.4, 3.4, 3.4], "speed_kmh": 140.0, "trains_per_day": 60.0}),
-        _c("", "[[traffic]]"),
-        E(TRAFFIC_CLASS, {}, {"name": "freight", "vehicle": {"preset": "freight_wagon", "wheel_mass_kg": 850.0},
-                              "speed_kmh": 90.0, "mgt_per_day": 0.04, "axle_load_t": 22.5}),
-        _c("", "Presets: the 1/8 cars \"locomotive\", \"vehicle_a\", \"vehicle_b\"; the four-axle cars",
-           "\"locomotive_car\", \"coach\", \"freight_wagon\". A train's wheels run from 30 m plus its length",
-           "(first to last axle) before the first sleeper to 6 m plus its length after the last: a rail",
-           "irregularity file must cover that (the example's files cover 30 m and 6 m, the 1/8 car's), or",
-           "generate the profile ([rail_irregularity] spectrum = ...), which covers every vehicle."),
-        ["", "[settlement]"], E(law, {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6,
-                                      "method": "synchronised"}),
-        ["", "[variants]                    # optional: the same study for other rails / vehicles (paper Tables 3 "
-             "and 4)"],
-        E(VARIANTS, {"rails": ["rail_a", "UIC60", "rail_b"], "vehicles": ["vehicle_a", "locomotive", "vehicle_b"]},
-          {"s_map": True}),
-        [""], _c("A maintenance forecast: when does each sub-section (run.subsection_length_m) reach the alert,",
-                 "intervention and immediate-action limits of its D1 longitudinal level (EN 13848-5: standard",
-                 "deviation and isolated defects), and when is it tamped? It replaces run.days: the loop runs to",
-                 "the horizon, with output every output_interval_days and on the measurement days. Delete both",
-                 "tables for the measured days only (the paper's study: railvti run without a config file)."),
-        ["[forecast]"], E(FORECAST, {"years": 10, "output_interval_days": 90, "speed_class": "auto",
-                                     "limit_bound": "lower"}),
-        _c("The shipped EN 13848-5 numbers are NOT verified against the standard's text (the run warns):",
-           "give your infrastructure manager's limits [mm] instead, any of"),
-        E(FORECAST, {}, {"alert_sigma_mm": 1.2, "intervention_peak_mm": 6.0, "band_realisations": 20},
-          notes={"alert_sigma_mm": "{alert,intervention,immediate_action}_{sigma,peak}_mm"}),
-        ["", "[maintenance]                 # tamping during the forecast"],
-        E(MAINTENANCE, {"automatic": True, "strategy": "subsection"}, {"tamping_days": [1826]}),
-        E(MAINTENANCE, {"residual": 0.5, "residual_offset_mm": 0.2, "ramp_m": 10.0}),
-        ["", "[output]"], E(OUTPUT, {"folder": "railvti-output", "figures": True, "report": True}, {"markdown": True})])
-
-
-EXAMPLE_TOML = _paper_example()
+EXAMPLE_TOML = _example("example_study")
 
 
 #: the examples of :func:`write_example` (``railvti init-config --example``)
@@ -1813,56 +1696,5 @@ def write_example(path="study.toml", force: bool = False, example: str = "paper"
 
 
 
-def _recording_example() -> str:
-    """:data:`RECORDING_EXAMPLE_TOML`: the declared tables with the recording example's values."""
-    def E(model, given, commented=(), **notes):  # only the comments that matter here
-        return example_lines(model, given, commented, notes={k: notes.get(k, "") for k in {**given, **dict(commented)}})
-    return _template([
-        _c("railvti study on recording-car exports (TOML). Run it with:   railvti run @config_name@",
-           "The exports next to this file are SYNTHETIC (railvti.data.exports): the bundled section \"no_usp\" as",
-           "a recording car would deliver it. Units are in the key names; relative paths are relative to this file."),
-        ["", "[study]"], E(STUDY, {"name": "recording-car example", "description": (
-            "Ten runs of a recording car over a year: 0.25 m samples, km + m chainage (descending), two rails, "
-            "odometer errors, no deflection")}),
-        [""], _c("One [[section]] per stretch of track; instead of a measurement table, one export per run:",
-                 "  recordings = [{ file = \"...\", date = \"2017-01-10\" }, ...]   (or day = 21 instead of date)",
-                 "Dates are year-month-day; day 0 is the section's first run. Each export has a row per sample",
-                 "(any step, e.g. 0.25 m) and the columns named in [measurement] below; other columns (flags,",
-                 "events, speed) are ignored, and empty cells are gaps. The runs are aligned with the first",
-                 "(railvti.synchronise: each run's odometer offset, scale and local errors) and brought onto the",
-                 "sleeper grid through an anti-alias low-pass (waves shorter than two sleeper spacings removed)."),
-        ["[[section]]"], E(RECORDING_SECTION, {"name": "example line", "spacing_m": 0.6, "interpolate_gaps": True},
-                           spacing_m="sleeper spacing [m]: the grid the runs are resampled to (required)",
-                           interpolate_gaps="bridge gaps longer than 1.5 spacings linearly (one run has a 2 m gap)"),
-        ["recordings = [", "@recordings@]"],
-        ["", "[measurement]"], E(MEASUREMENT, {"position_columns": ["km", "m"], "level_column": "mean",
-                                               "rail_columns": ["left_mm", "right_mm"]},
-                                 position_columns=describe(MEASUREMENT, "position_columns"),
-                                 level_column=describe(MEASUREMENT, "level_column"),
-                                 rail_columns=describe(MEASUREMENT, "rail_columns")),
-        E(MEASUREMENT, {}, {"synchronise": False}, synchronise="recordings are synchronised unless this is false"),
-        E(MEASUREMENT, {"load_kN": 103.0, "smoothing_m": 3.0, "geometry_band_m": [3.0, 25.0]},
-          load_kN="wheel load of the geometry measurement [kN]", smoothing_m=describe(MEASUREMENT, "smoothing_m"),
-          geometry_band_m="compare the model's geometry with the recordings in this band [m] (EN 13848 D1)"),
-        ["", "[track]"], E(TRACK, {"support_damping_kNs_per_m": 50.0}),
-        _c("No deflection run: the support stiffness is assumed (every output says so). Give the stiffness",
-           "(assumed_stiffness_kN_per_mm) or, as here, the deflection under the measurement load; the",
-           "coefficient of variation widens the Monte Carlo band of a forecast."),
-        E(TRACK, {"assumed_deflection_mm": 0.7, "assumed_stiffness_cov": 0.25,
-                  "assumed_stiffness_correlation_length_m": 3.0},
-          assumed_deflection_mm="a typical deflection of ballasted track without pads",
-          assumed_stiffness_cov="the stiffness varies from sleeper to sleeper by about this much ...",
-          assumed_stiffness_correlation_length_m="... over a few sleepers"),
-        ["", "[rail]"], E(RAIL_TABLE, {"preset": "UIC60"}),
-        ["", "[vehicle]"], E(VEHICLE_TABLE, {"preset": "locomotive"}),
-        ["", "[run]"], E(RUN, {"speed_kmh": 100.0, "dt_s": 1e-4, "days": "measurements"},
-                         days="predict the days of the runs"),
-        ["", "[traffic]"], E(TRAFFIC, {"mgt_per_day": 0.07, "axle_load_t": 21.0}),
-        ["", "[settlement]"], E(_LAW_TABLES["linear_hettler"], {"law": "linear_hettler", "s": "calibrate", "alpha": 1.6,
-                                                                "method": "synchronised"},
-                                s="calibrated on the synchronised runs"),
-        ["", "[output]"], E(OUTPUT, {"folder": "railvti-output", "figures": True, "report": True})])
-
-
-RECORDING_EXAMPLE_TOML = _recording_example()
+RECORDING_EXAMPLE_TOML = _example("example_recording")
 
