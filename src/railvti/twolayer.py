@@ -630,20 +630,23 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
                 for j in range(nvp):
                     td[j] = td[j] + c0 * gd[a, 0, j] + c1 * gd[a, 1, j] + c2 * gd[a, 2, j] + c3 * gd[a, 3, j]
                     tr[j] = tr[j] + c0 * gr[a, 0, j] + c1 * gr[a, 1, j] + c2 * gr[a, 2, j] + c3 * gr[a, 3, j]
+            if not tl:
+                for j in range(nvp):
+                    v = Cv0[j] * td[j] + hv[j]
+                    vn[j] = v
+                    Rf[j] = wKb[j] * v + (wkbd[j] - wcb[j] * y2[j])
+                rounds = 1
+                break
+            # their ballast states against the solution, in the same pass: a quick check
+            # (without branches: it vectorises) flags the nodes that may change (any resting one;
+            # in contact: lifted or pulling; free: pressed), the rest of the check runs on those only
+            nflag = 0
             for j in range(nvp):
                 v = Cv0[j] * td[j] + hv[j]
                 vn[j] = v
-                Rf[j] = wKb[j] * v + (wkbd[j] - wcb[j] * y2[j])
-            if not tl:
-                rounds = 1
-                break
-            # their ballast states against the solution: a quick pass (without branches: it
-            # vectorises) flags the nodes that may change (any resting one; in contact: lifted or
-            # pulling; free: pressed), the rest of the check runs on those only
-            nflag = 0
-            for j in range(nvp):
-                dv = wd[j] + vn[j]
-                R = Rf[j]
+                R = wKb[j] * v + (wkbd[j] - wcb[j] * y2[j])
+                Rf[j] = R
+                dv = wd[j] + v
                 s_ = st[j]
                 f_ = ((s_ == RESTING) | ((s_ == CONTACT) & ((dv <= 0.0) | (R < -tol)))
                       | ((s_ == FREE) & (dv > 0.0) & (R > tol)))
@@ -722,9 +725,11 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         # rail's update in their Newmark predictors alone (as in window.single_window_kernel:
         # with a3 = a4 = 1, a5 = 0 and a1 a2 = 2 a0, y2' = 2 a1 v' - y2, y1' = 4 a0 v' - a2 y2 - y1,
         # and the rail's Y' = (4 a0 + 2 p a1) u' - Y - a2 Z, Z' = 2 a1 u' - Z)
+        # (+ 0.0: a peak stored back as max(p, x) compiles to a masked store, slow on x86; with
+        # it, to a max instruction. The values are the same, -0.0 read as 0.0.)
         for j in range(nvp):
-            pkp[j] = max(pkp[j], wpad[j] + wKp[j] * (td[j] - vn[j]) - wcp[j] * (Zd[j + 1] - y2[j]))
-            pky[j] = max(pky[j], wy0[j] + vn[j])
+            pkp[j] = max(pkp[j], wpad[j] + wKp[j] * (td[j] - vn[j]) - wcp[j] * (Zd[j + 1] - y2[j])) + 0.0
+            pky[j] = max(pky[j], wy0[j] + vn[j]) + 0.0
         for j in range(nvp):
             v = vn[j]
             yo = y2[j]
@@ -733,7 +738,11 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         _predictor_update(td, Yd, Zd, nvp, nm, p, False, td, td, td, td)
         _predictor_update(tr, Yr, Zr, nvp, nm, p, False, tr, tr, tr, tr)
         # a node's force is attributed to the nearest axle of the window
-        _nearest_axle_peaks(pkb, rb, sax, start, 0, nax, nvp if nax == 1 else nw, 0, cut)
+        if nax == 1:
+            for j in range(nvp):
+                pkb[0, j] = max(pkb[0, j], rb[j]) + 0.0
+        else:
+            _nearest_axle_peaks(pkb, rb, sax, start, 0, nax, nw, 0, cut)
         scale = 0.0
         for a in range(nax):
             P[n, a] = Pn[a]
