@@ -375,6 +375,17 @@ def _clear_tail(nw, nvp, S, st, pkb, rail_y, fd, fr, gd, gr):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
+def _sleeper_loads(S, Zd, hv, es, nv):
+    """The sleepers' part of a step's effective load, from the Newmark predictors (a change of
+    state updates its own node's): ``h``, the sleeper's deflection apart from the rail's, and
+    the load ``K_p h + c_p (z - y2)`` through the pad (:func:`_coefficients`)."""
+    for j in range(nv):
+        h_ = (S[_CV1, j] * S[_Y1, j] + S[_CV2, j] * S[_Y2, j]) + (S[_CV3, j] * Zd[j + 1] + S[_CV4, j])
+        hv[j] = h_
+        es[j] = S[_KP, j] * h_ + S[_CP, j] * (Zd[j + 1] - S[_Y2, j])
+
+
+@nb.njit(cache=True, nogil=True, fastmath=FAST)
 def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes):
     """The pass of :func:`two_layer_pass` (module notes). Returns ``(P, z_w, peak ballast force
     per axle, peak pad force, peak sleeper deflection, ballast force history, stats)``."""
@@ -495,6 +506,7 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
     factored = False
     lo_c, hi_c = -1, -1  # the nodes whose diagonal changed since the last factorisation
 
+    _sleeper_loads(S, Zd, hv, es, nvp)
     for n in range(1, n_steps + 1):
         x = x_start + speed * dt * n
         # --- the window follows the leading axle: nodes leave it behind, unloaded nodes
@@ -575,13 +587,8 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
             for m in range(nbd):
                 s_ += Az[i, m] * z[m] + Av[i, m] * zdv[m] + Aa[i, m] * zdd[m]
             zfree[i] = s_
-        # the sleepers' part of the effective load, once per step (a change of state below
-        # updates its own node's): h, the sleeper's deflection apart from the rail's, and the
-        # load K_p h + c_p (z - y2) through the pad
-        for j in range(nvp):
-            h_ = (Cv1[j] * y1[j] + Cv2[j] * y2[j]) + (Cv3[j] * Zd[j + 1] + Cv4[j])
-            hv[j] = h_
-            es[j] = wKp[j] * h_ + wcp[j] * (Zd[j + 1] - y2[j])
+        if moved:
+            _sleeper_loads(S, Zd, hv, es, nvp)
         _window_load(Mg, Mc, Kg, Kc, q, Yd, Yr, Zd, Zr, cs, es, rd, rr, nvp)
         rounds = 0
         while True:
@@ -728,15 +735,15 @@ def _two_layer_kernel(track, rail, geometry, window0, axles, vehicle, hist_nodes
         # (+ 0.0: a peak stored back as max(p, x) compiles to a masked store, slow on x86; with
         # it, to a max instruction. The values are the same, -0.0 read as 0.0.)
         for j in range(nvp):
-            pkp[j] = max(pkp[j], wpad[j] + wKp[j] * (td[j] - vn[j]) - wcp[j] * (Zd[j + 1] - y2[j])) + 0.0
-            pky[j] = max(pky[j], wy0[j] + vn[j]) + 0.0
-        for j in range(nvp):
             v = vn[j]
             yo = y2[j]
+            pkp[j] = max(pkp[j], wpad[j] + wKp[j] * (td[j] - v) - wcp[j] * (Zd[j + 1] - yo)) + 0.0
+            pky[j] = max(pky[j], wy0[j] + v) + 0.0
             y2[j] = c2z * v - yo
             y1[j] = (4.0 * a0c * v - y1[j]) - a2c * yo
         _predictor_update(td, Yd, Zd, nvp, nm, p, False, td, td, td, td)
         _predictor_update(tr, Yr, Zr, nvp, nm, p, False, tr, tr, tr, tr)
+        _sleeper_loads(S, Zd, hv, es, nvp)  # the next step's (redone there if the window moves)
         # a node's force is attributed to the nearest axle of the window
         if nax == 1:
             for j in range(nvp):
