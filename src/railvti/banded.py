@@ -197,34 +197,24 @@ def twisted_solve(sinv, qr, rd, rr, xd, xr, n):
     may have more columns): ``rd, rr`` -> ``xd, xr`` (node-wise displacement and rotation parts;
     ``xd, xr`` hold the intermediate vectors too).
 
-    The top and bottom eliminations are independent chains of dependent multiply-adds, so each
-    loop below advances both at once, one node of each: the processor overlaps the two chains,
-    which halves the latency of the solve. (Two loops one after the other overlap only as far
-    as the processor looks ahead, a few dozen nodes.) The arithmetic of each node is the same
-    as in one loop per chain.
+    The top and bottom eliminations are independent loops without branches: the processor
+    runs them at the same time (out of order), which halves the latency of the solve.
     """
     m = n // 2
     s0, s1, s2 = sinv[0], sinv[1], sinv[2]
     q0, q1, q2, q3 = qr[0], qr[1], qr[2], qr[3]
-    # forward: y_j = r_j - Q_{j-1}^T y_{j-1} (top, j = 1..m-1),
-    # z_j = r_j - R_{j+1}^T z_{j+1} (bottom, j = n-2..m+1)
+    # forward: y_j = r_j - Q_{j-1}^T y_{j-1} (top), z_j = r_j - R_{j+1}^T z_{j+1} (bottom)
     yd, yr = rd[0], rr[0]
     xd[0], xr[0] = yd, yr
+    for j in range(1, m):
+        yd, yr = rd[j] - q0[j - 1] * yd - q2[j - 1] * yr, rr[j] - q1[j - 1] * yd - q3[j - 1] * yr
+        xd[j], xr[j] = yd, yr
     zd, zr = rd[n - 1], rr[n - 1]
     if n - 1 > m:
         xd[n - 1], xr[n - 1] = zd, zr
-    # the chains' lengths: equal (n odd), or the top one longer by a node (n even), which the
-    # loop after the joint one does
-    n_top, n_bot = m - 1, n - 2 - m
-    for i in range(min(n_top, n_bot)):
-        j, k = 1 + i, n - 2 - i
-        yd, yr = rd[j] - q0[j - 1] * yd - q2[j - 1] * yr, rr[j] - q1[j - 1] * yd - q3[j - 1] * yr
-        zd, zr = rd[k] - q0[k + 1] * zd - q2[k + 1] * zr, rr[k] - q1[k + 1] * zd - q3[k + 1] * zr
-        xd[j], xr[j] = yd, yr
-        xd[k], xr[k] = zd, zr
-    for j in range(1 + max(n_bot, 0), m):
-        yd, yr = rd[j] - q0[j - 1] * yd - q2[j - 1] * yr, rr[j] - q1[j - 1] * yd - q3[j - 1] * yr
-        xd[j], xr[j] = yd, yr
+    for j in range(n - 2, m, -1):
+        zd, zr = rd[j] - q0[j + 1] * zd - q2[j + 1] * zr, rr[j] - q1[j + 1] * zd - q3[j + 1] * zr
+        xd[j], xr[j] = zd, zr
     # the middle node
     cd, cr = rd[m], rr[m]
     if m > 0:
@@ -236,25 +226,18 @@ def twisted_solve(sinv, qr, rd, rr, xd, xr, n):
     ud = s0[m] * cd + s1[m] * cr
     ur = s1[m] * cd + s2[m] * cr
     xd[m], xr[m] = ud, ur
-    # backward: x_j = S_j^-1 y_j - Q_j x_{j+1} (top, j = m-1..0),
-    # x_j = T_j^-1 z_j - R_j x_{j-1} (bottom, j = m+1..n-1)
+    # backward: x_j = S_j^-1 y_j - Q_j x_{j+1} (top), x_j = T_j^-1 z_j - R_j x_{j-1} (bottom)
     wd, wr = ud, ur
-    n_top, n_bot = m, n - 1 - m  # as above
-    for i in range(min(n_top, n_bot)):
-        j, k = m - 1 - i, m + 1 + i
-        yd, yr = xd[j], xr[j]
-        zd, zr = xd[k], xr[k]
-        ud, ur = (s0[j] * yd + s1[j] * yr - q0[j] * ud - q1[j] * ur,
-                  s1[j] * yd + s2[j] * yr - q2[j] * ud - q3[j] * ur)
-        wd, wr = (s0[k] * zd + s1[k] * zr - q0[k] * wd - q1[k] * wr,
-                  s1[k] * zd + s2[k] * zr - q2[k] * wd - q3[k] * wr)
-        xd[j], xr[j] = ud, ur
-        xd[k], xr[k] = wd, wr
-    for j in range(m - 1 - n_bot, -1, -1):
+    for j in range(m - 1, -1, -1):
         yd, yr = xd[j], xr[j]
         ud, ur = (s0[j] * yd + s1[j] * yr - q0[j] * ud - q1[j] * ur,
                   s1[j] * yd + s2[j] * yr - q2[j] * ud - q3[j] * ur)
         xd[j], xr[j] = ud, ur
+    for j in range(m + 1, n):
+        zd, zr = xd[j], xr[j]
+        wd, wr = (s0[j] * zd + s1[j] * zr - q0[j] * wd - q1[j] * wr,
+                  s1[j] * zd + s2[j] * zr - q2[j] * wd - q3[j] * wr)
+        xd[j], xr[j] = wd, wr
 
 
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
