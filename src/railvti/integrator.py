@@ -1080,7 +1080,7 @@ def _pass_kernel(track, geometry, window, vehicle, options):
     total_iter = 0
 
     for j in range(nw):
-        pw[j] = max(pw[j], sw[j] + kw[j] * ud[j + 1])
+        pw[j] = max(pw[j], sw[j] + kw[j] * ud[j + 1]) + 0.0
     for m in range(nh):
         g = hist_nodes[m]
         if g >= start and g < start + nw:
@@ -1106,7 +1106,7 @@ def _pass_kernel(track, geometry, window, vehicle, options):
         if windowed and start < e - window:
             while start < e - window:
                 # drop the node behind the wheel, append an unloaded (clamped) node ahead
-                peak[start] = max(peak[start], pw[0])
+                peak[start] = max(peak[start], pw[0]) + 0.0
                 for x_ in (ud, ur, vd, vr, ad, ar, Yd, Yr, Zd, Zr):
                     shift(x_, nw)
                 for j in range(nw - 1):
@@ -1211,7 +1211,10 @@ def _pass_kernel(track, geometry, window, vehicle, options):
         _newmark_update(td, ud, vd, ad, Yd, Zd, nv, (a0c, a1c, a2c, a3c, a4c, a5c), p, dt)
         _newmark_update(tr, ur, vr, ar, Yr, Zr, nv, (a0c, a1c, a2c, a3c, a4c, a5c), p, dt)
         for j in range(nv):
-            pw[j] = max(pw[j], sw[j] + (kw[j] * ud[j + 1] + cw[j] * vd[j + 1]))
+            # "+ 0.0" (the same value, -0.0 aside) keeps LLVM from turning the max into a
+            # conditional (masked) store, slow on x86: 0.93 x the pass (found with perf in the
+            # two-layer kernel)
+            pw[j] = max(pw[j], sw[j] + (kw[j] * ud[j + 1] + cw[j] * vd[j + 1])) + 0.0
 
         for i in range(3):
             znew = zfree[i] + Pn * zu[i]
@@ -1233,5 +1236,5 @@ def _pass_kernel(track, geometry, window, vehicle, options):
                 hist[n, m] = static_force[g]
 
     for j in range(nw):
-        peak[start + j] = max(peak[start + j], pw[j])
+        peak[start + j] = max(peak[start + j], pw[j]) + 0.0
     return P, zw_hist, peak, hist, total_iter, position, time

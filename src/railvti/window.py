@@ -466,7 +466,10 @@ def _nearest_axle_peaks(peak, force, sax, start, a_first, na, n, offset, cut):
     peaks of one pass are then those each axle caused (docs/theory.md, "Long windows")."""
     if na == 1:
         for j in range(n):
-            peak[a_first, offset + j] = max(peak[a_first, offset + j], force[j])
+            # "+ 0.0" (the same value: forces are not -0.0) keeps LLVM from turning the max
+            # into a conditional (masked) store, slow on x86 (found with perf in the two-layer
+            # kernel)
+            peak[a_first, offset + j] = max(peak[a_first, offset + j], force[j]) + 0.0
         return
     # cut[i] is the first node of the i-th axle's part, counted from the window's rear
     cut[0] = 0
@@ -478,7 +481,7 @@ def _nearest_axle_peaks(peak, force, sax, start, a_first, na, n, offset, cut):
     for i in range(na):
         ab = a_first + na - 1 - i
         for j in range(cut[i], cut[i + 1]):
-            peak[ab, offset + j] = max(peak[ab, offset + j], force[j])
+            peak[ab, offset + j] = max(peak[ab, offset + j], force[j]) + 0.0
 
 
 @nb.njit(cache=True, nogil=True, fastmath=FAST)
