@@ -12,7 +12,11 @@ prediction (the trends agree):
   built-in study) and not where they agree, in the report and in ``summary.json``;
 * the config of ``railvti init-config`` runs a forecast and its report shows it.
 
-Each study is computed once per module and kept small (150-300 sleepers, short day spans).
+Each study is computed once per module and kept small (150-300 sleepers, short day spans). The page
+checked is the report the study writes, and the figures it draws are kept for the Axes checks
+(``write_report`` on a result without PNG files draws the same set, ``available_figures``: a second
+report written that way is the same page, and rendering both cost twice the Chromium and matplotlib
+time).
 """
 from __future__ import annotations
 
@@ -20,7 +24,6 @@ import dataclasses
 import json
 import re
 from html.parser import HTMLParser
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,7 +33,7 @@ from railvti import plotting
 from railvti.config import builtin_config, write_example
 from railvti.io import MeasuredSection, write_measurements
 from railvti.irregularity import german_psd, profile_from_psd
-from railvti.report import REPORT_NAME, fit_words, write_report
+from railvti.report import REPORT_NAME, fit_words
 from railvti.runner import run_study
 from railvti.studies import load_sections
 from railvti.trends import quality_trends
@@ -66,15 +69,14 @@ class _Figures:
 
 
 def _study(folder, cfg):
-    """Run a study, then write its report again with every figure drawn anew (and kept)."""
-    res = run_study(cfg, output=folder)
-    assert res.errors == []
-    bare = dataclasses.replace(res, files=[f for f in res.files if Path(f).suffix != ".png"])
+    """Run a study, keeping every figure it draws (the report's figures: write_report draws the
+    same ``available_figures`` when a result has no PNG files)."""
     grab = _Figures()
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(plotting, "_save", grab)
-        report = write_report(folder / "again", bare)
-    return dict(result=res, folder=folder, report=report, figs=grab.figs,
+        res = run_study(cfg, output=folder)
+    assert res.errors == []
+    return dict(result=res, folder=folder, report=folder / REPORT_NAME, figs=grab.figs,
                 summary=json.loads((folder / "summary.json").read_text()))
 
 
@@ -126,7 +128,9 @@ def agree(tmp_path_factory):
     changes = {"settlement": {"s": 4e-8}, "variants": {"rails": [], "vehicles": []},
                "measurement": {"smoothing_m": False}}
     base = tmp_path_factory.mktemp("agree")
-    r1 = run_study(builtin_config(sections=[first], changes=changes), output=base / "model")
+    # the first run only makes the "measurements": no figures, no report
+    r1 = run_study(builtin_config(sections=[first], changes={**changes, "output": {"figures": False, "report": False}}),
+                   output=base / "model")
     z = r1["agree"].history.loaded_geometry.sel(day=list(DAYS_AGREE)).values
     measured = dataclasses.replace(first, geometry=z)
     return _study(base / "study", builtin_config(sections=[measured], changes=changes))
@@ -193,12 +197,11 @@ def _render(tmp_path, report, width):
 @pytest.mark.parametrize("name", STUDIES)
 def test_tables_fit_and_figures_load_in_chromium(request, name, width, tmp_path):
     study = request.getfixturevalue(name)
-    for report in (study["report"], study["folder"] / REPORT_NAME):
-        got = _render(tmp_path, report, width)
-        assert got["tables"] > 5
-        assert got["wide"] == [], f"{name} at {width} px: tables wider than the page: {got['wide']}"
-        assert got["page"] <= got["window"], f"{name} at {width} px: the page scrolls sideways ({got})"
-        assert got["images"] >= 4 and got["ok"] == got["images"], got
+    got = _render(tmp_path, study["report"], width)
+    assert got["tables"] > 5
+    assert got["wide"] == [], f"{name} at {width} px: tables wider than the page: {got['wide']}"
+    assert got["page"] <= got["window"], f"{name} at {width} px: the page scrolls sideways ({got})"
+    assert got["images"] >= 4 and got["ok"] == got["images"], got
 
 
 # --------------------------------------------------------------------------- words
