@@ -18,14 +18,21 @@ def study(tmp_path_factory):
 @pytest.fixture(scope="module")
 def calibrated(tmp_path_factory):
     """The calibrated study with the per-sleeper map of s, on the first 400 sleepers (240 m) of
-    each bundled section over all its runs."""
+    each bundled section over all its runs: the built-in study (the paper's, as paper_study runs
+    it) with s calibrated, without the rail and vehicle variants, which the test does not look at
+    (the study fixture's tables check them) and which were 4 of the 6 whole-horizon runs per
+    section."""
+    from railvti.config import builtin_config
     from railvti.io import MeasuredSection
+    from railvti.runner import run_study
     from railvti.studies import load_sections
     n = 400
     secs = [MeasuredSection(s.name, s.positions[:n], s.deflection[:n], s.days, s.geometry[:, :n], s.metadata)
             for s in load_sections()]
     out = tmp_path_factory.mktemp("calibrated")
-    return paper_study(out, secs, figures=False), out
+    changes = {"settlement": {"s": "calibrate"}, "variants": {"rails": [], "vehicles": []},
+               "output": {"folder": str(out), "figures": False, "report": False}}
+    return run_study(builtin_config(changes=changes, sections=secs)), out
 
 
 def _rows(result, kind, section):
