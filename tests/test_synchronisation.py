@@ -249,11 +249,17 @@ def test_the_report_has_a_synchronisation_part(tmp_path):
     import dataclasses
 
     from test_report import _section
+    from railvti.config import builtin_config
     from railvti.report import write_report
-    from railvti.studies import paper_study
+    from railvti.runner import run_study
 
+    # the built-in study (the paper's) on one short section, without the rail and vehicle
+    # variants: their 4 runs and 4 figures were half of the test's time and are not in the
+    # Synchronisation part (the study draws the other figures, the report below the new one)
     sections = [_section("usp", 21.4e6, 0.05, 1)]
-    result = paper_study(tmp_path, sections, s=4e-9, subsection_length=30.0)
+    changes = {"settlement": {"s": 4e-9}, "run": {"subsection_length_m": 30.0},
+               "variants": {"rails": [], "vehicles": []}, "output": {"folder": str(tmp_path), "report": False}}
+    result = run_study(builtin_config(changes=changes, sections=sections))
     recs, truth = _runs(0.6, seed=8, n=2, jumps=False, length=300.0)
     _, rep = rv.synchronise(recs)
     synced = [dataclasses.replace(sec, metadata={**sec.metadata, "synchronisation": rep}) for sec in result.sections]
