@@ -227,8 +227,17 @@ def test_field_like_runs_with_odometer_errors_calibrate_as_the_synchronised_orig
 @pytest.mark.slow
 def test_bundled_example_data_are_left_as_they_are():
     """The bundled runs are synchronised already: every offset found is below 0.05 m and the
-    calibrated s moves by less than 1 % with synchronise=True."""
+    calibrated s moves by less than 1 % with synchronise=True.
+
+    The runs are synchronised over the whole sections (1100 sleepers); s is calibrated on the
+    first 400 sleepers of each, at 46 % of the time. The check bites there as on the whole
+    sections (measured): shifting every run after the first by 0.05 m, alternately forwards and
+    backwards, moves s by -4.5 % on 400 sleepers (-4.9 % on 1100), by 0.1 m -9.6 % (-10.6 %);
+    synchronise=True itself moves it by 1e-12 (6e-13).
+    """
     from importlib.resources import files
+
+    from railvti.io import MeasuredSection
 
     plain, synced = [], []
     for name in ("usp", "no_usp"):
@@ -238,8 +247,12 @@ def test_bundled_example_data_are_left_as_they_are():
         rep = synced[-1].metadata["synchronisation"]
         assert rep.max_abs_offset < 0.05, (name, rep.max_abs_offset)
         assert synced[-1].n_sleepers == plain[-1].n_sleepers
-    a = fl.calibrate(plain, "synchronised")
-    b = fl.calibrate(synced, "synchronised")
+
+    def first(secs, n=400):
+        return [MeasuredSection(s.name, s.positions[:n], s.deflection[:n], s.days, s.geometry[:, :n]) for s in secs]
+
+    a = fl.calibrate(first(plain), "synchronised")
+    b = fl.calibrate(first(synced), "synchronised")
     assert abs(b.s / a.s - 1) < 0.01, (a.s, b.s)
 
 
