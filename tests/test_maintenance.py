@@ -287,8 +287,7 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
                # no figures: a forecast study's figures are drawn and checked in the browser in
                # test_report_reading (its forecast study); here they took 40 % of the time
                "output": {"markdown": False, "figures": False},
-               # 2 years: the same tampings as over 3 (one, no_usp at day 420; measured) at 70 % of the time
-               "forecast": {"years": 2, "output_interval_days": 60, "alert_sigma_mm": 0.8,
+               "forecast": {"years": 3, "output_interval_days": 60, "alert_sigma_mm": 0.8,
                             "intervention_sigma_mm": 1.0, "band_realisations": 2, "band_relative_std": 0.2},
                "maintenance": {"residual": 0.5, "automatic": True, "strategy": "subsection"}}
     # the first 400 sleepers (240 m, two sub-sections of 100 m) of each bundled section, all its
