@@ -187,6 +187,7 @@ def test_study_on_an_ill_posed_calibration_gives_no_plan_unless_allowed(tmp_path
     row = pd.read_csv(tmp_path / "out" / "settlement.csv").iloc[0]
     assert row["explained_share_per_section_s"] == pytest.approx(r.calibration["explained_share"]) and "fewer than 4" in row.reasons
     changes["forecast"]["allow_ill_posed_calibration"] = True
+    changes["output"]["report"] = False  # the plan is what is checked; the report draws every figure
     r = rv.run_study(builtin_config(changes=changes, sections=[sec], base_dir=tmp_path), resume=True)
     plan = r.plans[("s", "base")]
     assert plan.attrs["calibration_ill_posed"] == 1

@@ -312,7 +312,10 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
     assert {"alert_day", "intervention_day_band", "km_from"} <= set(f.variables)
     text = (out / "report.html").read_text()
     assert "Maintenance forecast" in text and "Intervention plan" in text and "Limits not verified" in text
-    again = run_study(cfg, resume=True)  # results read back from the files: the same forecast
+    # results read back from the files: the same forecast. Without the report (checked above):
+    # the report draws every figure even with output.figures = false, a third of a run
+    again = run_study(builtin_config(changes={**changes, "output": {**changes["output"], "report": False}},
+                                     sections=sections, base_dir=tmp_path), resume=True)
     assert all(x.from_file for x in again.results.values())
     for key, fc in r.forecasts.items():
         g = again.forecasts[key]
