@@ -284,8 +284,8 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
     from railvti.runner import run_study
     changes = {"settlement": {"s": 4e-9}, "variants": {"rails": [], "vehicles": []},
                "run": {"updates": 30, "subsection_length_m": 100.0, "dt_s": 2e-4},
-               # no figures: a forecast study's figures are drawn and checked in the browser in
-               # test_report_reading (its forecast study); here they took 40 % of the time
+               # no figure files (the report, checked below, still draws its figures; a forecast
+               # study's figures are checked in the browser in test_report_reading)
                "output": {"markdown": False, "figures": False},
                "forecast": {"years": 3, "output_interval_days": 60, "alert_sigma_mm": 0.8,
                             "intervention_sigma_mm": 1.0, "band_realisations": 2, "band_relative_std": 0.2},
