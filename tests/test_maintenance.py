@@ -284,8 +284,8 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
     from railvti.runner import run_study
     changes = {"settlement": {"s": 4e-9}, "variants": {"rails": [], "vehicles": []},
                "run": {"updates": 30, "subsection_length_m": 100.0, "dt_s": 2e-4},
-               # no figures: a forecast study's figures are drawn and checked in the browser in
-               # test_report_reading (its forecast study); here they took 40 % of the time
+               # no figure files (the report, checked below, still draws its figures; a forecast
+               # study's figures are checked in the browser in test_report_reading)
                "output": {"markdown": False, "figures": False},
                "forecast": {"years": 3, "output_interval_days": 60, "alert_sigma_mm": 0.8,
                             "intervention_sigma_mm": 1.0, "band_realisations": 2, "band_relative_std": 0.2},
@@ -312,7 +312,10 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
     assert {"alert_day", "intervention_day_band", "km_from"} <= set(f.variables)
     text = (out / "report.html").read_text()
     assert "Maintenance forecast" in text and "Intervention plan" in text and "Limits not verified" in text
-    again = run_study(cfg, resume=True)  # results read back from the files: the same forecast
+    # results read back from the files: the same forecast. Without the report (checked above):
+    # the report draws every figure even with output.figures = false, a third of a run
+    again = run_study(builtin_config(changes={**changes, "output": {**changes["output"], "report": False}},
+                                     sections=sections, base_dir=tmp_path), resume=True)
     assert all(x.from_file for x in again.results.values())
     for key, fc in r.forecasts.items():
         g = again.forecasts[key]

@@ -227,8 +227,17 @@ def test_field_like_runs_with_odometer_errors_calibrate_as_the_synchronised_orig
 @pytest.mark.slow
 def test_bundled_example_data_are_left_as_they_are():
     """The bundled runs are synchronised already: every offset found is below 0.05 m and the
-    calibrated s moves by less than 1 % with synchronise=True."""
+    calibrated s moves by less than 1 % with synchronise=True.
+
+    The runs are synchronised over the whole sections (1100 sleepers); s is calibrated on the
+    first 400 sleepers of each, at 46 % of the time. The check bites there as on the whole
+    sections (measured): shifting every run after the first by 0.05 m, alternately forwards and
+    backwards, moves s by -4.5 % on 400 sleepers (-4.9 % on 1100), by 0.1 m -9.6 % (-10.6 %);
+    synchronise=True itself moves it by 1e-12 (6e-13).
+    """
     from importlib.resources import files
+
+    from railvti.io import MeasuredSection
 
     plain, synced = [], []
     for name in ("usp", "no_usp"):
@@ -238,8 +247,12 @@ def test_bundled_example_data_are_left_as_they_are():
         rep = synced[-1].metadata["synchronisation"]
         assert rep.max_abs_offset < 0.05, (name, rep.max_abs_offset)
         assert synced[-1].n_sleepers == plain[-1].n_sleepers
-    a = fl.calibrate(plain, "synchronised")
-    b = fl.calibrate(synced, "synchronised")
+
+    def first(secs, n=400):
+        return [MeasuredSection(s.name, s.positions[:n], s.deflection[:n], s.days, s.geometry[:, :n]) for s in secs]
+
+    a = fl.calibrate(first(plain), "synchronised")
+    b = fl.calibrate(first(synced), "synchronised")
     assert abs(b.s / a.s - 1) < 0.01, (a.s, b.s)
 
 
@@ -249,11 +262,17 @@ def test_the_report_has_a_synchronisation_part(tmp_path):
     import dataclasses
 
     from test_report import _section
+    from railvti.config import builtin_config
     from railvti.report import write_report
-    from railvti.studies import paper_study
+    from railvti.runner import run_study
 
+    # the built-in study (the paper's) on one short section, without the rail and vehicle
+    # variants: their 4 runs and 4 figures were half of the test's time and are not in the
+    # Synchronisation part (the study draws the other figures, the report below the new one)
     sections = [_section("usp", 21.4e6, 0.05, 1)]
-    result = paper_study(tmp_path, sections, s=4e-9, subsection_length=30.0)
+    changes = {"settlement": {"s": 4e-9}, "run": {"subsection_length_m": 30.0},
+               "variants": {"rails": [], "vehicles": []}, "output": {"folder": str(tmp_path), "report": False}}
+    result = run_study(builtin_config(changes=changes, sections=sections))
     recs, truth = _runs(0.6, seed=8, n=2, jumps=False, length=300.0)
     _, rep = rv.synchronise(recs)
     synced = [dataclasses.replace(sec, metadata={**sec.metadata, "synchronisation": rep}) for sec in result.sections]
