@@ -278,7 +278,7 @@ def test_resume_after_sigkill_is_bit_identical(tmp_path):
 
 # --------------------------------------------------------------------------- study
 @pytest.mark.slow
-def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path):
+def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path, monkeypatch):
     import pandas as pd
     import xarray as xr
     from railvti.runner import run_study
@@ -314,8 +314,15 @@ def test_study_with_forecast_and_tamping_writes_plan_report_and_resumes(tmp_path
     assert "Maintenance forecast" in text and "Intervention plan" in text and "Limits not verified" in text
     # results read back from the files: the same forecast. Without the report (checked above):
     # the report draws every figure even with output.figures = false, a third of a run
+    # ... and the forecast band's realisations read back from its store, not run again
+    import railvti.simulation
+
+    def no_loop(*args, **kwargs):
+        raise AssertionError("the resumed study ran the settlement loop")
+    monkeypatch.setattr(railvti.simulation, "simulate", no_loop)
     again = run_study(builtin_config(changes={**changes, "output": {**changes["output"], "report": False}},
                                      sections=sections, base_dir=tmp_path), resume=True)
+    assert not again.errors
     assert all(x.from_file for x in again.results.values())
     for key, fc in r.forecasts.items():
         g = again.forecasts[key]
