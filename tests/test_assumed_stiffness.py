@@ -83,6 +83,20 @@ def test_deflection_from_stiffness_agrees_with_winkler_for_a_soft_track():
     assert abs(static_deflection(tr, LOAD)[25] / w - 1) < 1e-9
 
 
+@pytest.mark.parametrize("w", [0.5e-3, 1.0e-3, 2.0e-3])
+def test_the_stiffness_search_warns_of_no_unit_slip(w):
+    """The search for the assumed deflection's stiffness probes stiffnesses far off the answer;
+    those probes are not the user's values, and the user must not be told to check their units
+    (the bundled recording example was, twice)."""
+    import warnings
+
+    from railvti._plausible import PlausibilityWarning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", PlausibilityWarning)
+        k = rv.AssumedStiffness(deflection=w).support_stiffness(0.6, rv.Rail.uic60(), LOAD)
+    assert 5e6 < k < 2e9
+
+
 @pytest.mark.parametrize("kw, text", [
     (dict(), "exactly one of stiffness"),
     (dict(stiffness=8e7, deflection=1e-3), "exactly one of stiffness"),

@@ -30,7 +30,7 @@ from scipy.sparse.linalg import spsolve
 
 from . import banded
 from ._plausible import check as check_plausible
-from ._plausible import largest, typical
+from ._plausible import PlausibilityWarning, largest, typical
 from ._validate import check_array, check_integer, check_number, check_positive
 from .sleeper import static_equivalent
 from .supports import check_supports, local_sensitivities
@@ -112,8 +112,12 @@ class AssumedStiffness:
         k0 = float(winkler_stiffness(w, spacing, rail.EI, load))
 
         def misfit(logk):
-            tr = Track(stiffness=np.full(5, np.exp(logk)), damping=0.0, height=np.zeros(5), spacing=spacing,
-                       rail=rail)
+            with warnings.catch_warnings():
+                # the bracket probes stiffnesses e^4 times off the Winkler guess on purpose; the
+                # stiffness found is judged where the track is built with it
+                warnings.simplefilter("ignore", PlausibilityWarning)
+                tr = Track(stiffness=np.full(5, np.exp(logk)), damping=0.0, height=np.zeros(5), spacing=spacing,
+                           rail=rail)
             return float(static_deflection(tr, load)[2]) / w - 1.0
 
         return float(np.exp(brentq(misfit, np.log(k0) - 4.0, np.log(k0) + 4.0, xtol=1e-12)))
