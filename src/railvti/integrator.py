@@ -430,14 +430,13 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
         cars (same car, same gaps) every interior car meets each point of the track in the same
         configuration, so its forces repeat. The pass runs a shorter train, with the row cut to
         ``K`` cars (3, then 4, 5, ...): the leading car, one repeated car and the tail; it is
-        accepted when the bogies of the repeated car's neighbours that face away from it (the
-        rear one of the car ahead, the front one of the car behind) agree with the repeated
-        car's own to ``1e-3`` (each axle's peak sleeper forces, relative to the mean peak sleeper
-        force, and its largest
-        contact force on the section, relative to itself). The repeated car then stands for all interior cars
-        of the row: ``axle_peak_sleeper_force`` (and so the load cycles a settlement law counts),
-        ``axle_offsets`` and ``axle_loads`` have a row for every axle of the train, the repeated
-        ones copies of the simulated car's; ``contact_force`` and ``wheel_displacement`` are the
+        accepted when the bogies of the repeated car's neighbours that face it (the rear one of
+        the car ahead, the front one of the car behind) agree with the repeated car's own to
+        ``1e-3`` (each axle's peak sleeper forces, relative to the mean peak sleeper force, and
+        its largest contact force on the section, relative to itself). The repeated car then
+        stands for all interior cars of the row: ``axle_peak_sleeper_force`` (and so the load
+        cycles a settlement law counts), ``axle_offsets`` and ``axle_loads`` have a row for
+        every axle of the train, the repeated ones copies of the simulated car's; ``contact_force`` and ``wheel_displacement`` are the
         simulated train's (``contact_axles``). Lead-in and lead-out are those of the simulated
         train (a given ``lead_in`` keeps its clearance beyond the train). Rows of fewer than five
         cars, a history request or no agreement up to the whole row run every axle.
@@ -571,7 +570,8 @@ def _reduced_train_pass(track, train, speed, dt, roughness, window, lead_in, lea
         li = LEAD_IN_CLEAR + sim_span if lead_in is None else lead_in - span + sim_span
         res = _general_pass(track, sim, speed, dt, roughness, window, li, lead_out, None)
         rep = i + K - 2  # the repeated car, in the simulated train, between two cars of the row
-        agree = _facing_agreement(res, _car_axles(sim), rep)
+        first = _car_axles(sim)
+        agree = _facing_agreement(res, first, rep)
         attempts.append(dict(row_cars=K, agreement=agree))
         if agree <= train_tol:
             break
@@ -579,7 +579,6 @@ def _reduced_train_pass(track, train, speed, dt, roughness, window, lead_in, lea
     else:
         return None, (f"no agreement to train_tol = {train_tol:g} before the whole row ({attempts})"
                       if attempts else "no row of 5 identical cars")
-    first = _car_axles(sim)
     # every car of the train -> the simulated car that stands for it
     source_car = [c if c < rep else rep if c < j - 1 else c - (n_run - K) for c in range(len(train.cars))]
     first_full = _car_axles(train)
@@ -599,8 +598,8 @@ def _reduced_train_pass(track, train, speed, dt, roughness, window, lead_in, lea
 
 def _facing_agreement(res, first, rep):
     """How far the repeated car ``rep`` of a reduced train's pass is from an interior car: the
-    largest difference between the bogie of each neighbour that faces away from it and the same
-    bogie of ``rep``.
+    largest difference between the bogie of each neighbour that faces it and the same bogie of
+    ``rep``.
 
     The neighbours' facing bogies (the rear one of the car ahead, the front one of the car
     behind) couple to ``rep`` through the rail across its couplings; each is moved by the car
