@@ -462,7 +462,8 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
     if isinstance(train_reduction, (float, np.floating)) and not isinstance(train_reduction, bool):
         if not (np.isfinite(train_reduction) and 0.0 < train_reduction < 0.1):
             raise ValueError(f"train_reduction = {train_reduction!r}: a number must be in (0, 0.1) (the "
-                             "relative agreement of consecutive cars that accepts the reduction)")
+                             "relative agreement of the bogies next to the repeated car that accepts "
+                             "the reduction)")
         train_tol, train_reduction = float(train_reduction), "auto"
     elif train_reduction not in ("auto", "off"):
         raise ValueError(f"train_reduction = {train_reduction!r}: allowed are 'auto', 'off' or a number in "
