@@ -436,9 +436,10 @@ def simulate_pass(track: Track, vehicle, speed: float, dt: float = 1e-4,
         its largest contact force on the section, relative to itself). The repeated car then
         stands for all interior cars of the row: ``axle_peak_sleeper_force`` (and so the load
         cycles a settlement law counts), ``axle_offsets`` and ``axle_loads`` have a row for
-        every axle of the train, the repeated ones copies of the simulated car's; ``contact_force`` and ``wheel_displacement`` are the
-        simulated train's (``contact_axles``). Lead-in and lead-out are those of the simulated
-        train (a given ``lead_in`` keeps its clearance beyond the train). Rows of fewer than five
+        every axle of the train, the repeated ones copies of the simulated car's;
+        ``contact_force`` and ``wheel_displacement`` are the simulated train's
+        (``contact_axles``). Lead-in and lead-out are those of the simulated train (a given
+        ``lead_in`` keeps its clearance beyond the train). Rows of fewer than five
         cars, a history request or no agreement up to the whole row run every axle.
         ``info["train_reduction"]`` says what was simulated, what was repeated and how often,
         the agreement reached and the attempts. ``"off"``: every axle simulated. A number in
